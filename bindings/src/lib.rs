@@ -1,0 +1,28 @@
+//! Thin pyo3 layer over `guidefetch_core`: one file per core module, conversions in `convert.rs`,
+//! errors in `errors.rs`. Nothing here decides behaviour; it wraps and delegates.
+use pyo3::prelude::*;
+
+mod convert;
+mod errors;
+mod registry;
+mod plan;
+mod validate;
+mod mutate;
+mod compile;
+mod record;
+mod execute;
+mod ik;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    registry::register(m)?;
+    plan::register(m)?;
+    validate::register(m)?;
+    mutate::register(m)?;
+    compile::register(m)?;
+    record::register(m)?;
+    execute::register(m)?;
+    ik::register(m)?;
+    Ok(())
+}

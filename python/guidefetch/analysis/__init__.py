@@ -1,0 +1,1 @@
+"""Analysis of run records with polars: statistics, tables, figures."""

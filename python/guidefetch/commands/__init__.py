@@ -1,0 +1,1 @@
+"""Subcommands of the ``guidefetch`` CLI, one module each (see ``guidefetch.cli``)."""

@@ -1,0 +1,1 @@
+"""Simulation: MJCF robots and scenes, backends (C MuJoCo CPU, mujoco-warp GPU), controllers, batch runner."""

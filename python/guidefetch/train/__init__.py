@@ -1,0 +1,1 @@
+"""Locomotion retraining with rsl-rl on mujoco-warp (optional extra ``train``)."""
