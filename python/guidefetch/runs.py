@@ -1,0 +1,216 @@
+"""Run directories: the episode list, crash-safe record storage, manifests and resume.
+
+A run lives in ``runs/NAME/``:
+
+- ``manifest.json`` — code version, configuration, episode list; written temp → fsync → rename.
+- ``records.jsonl`` — one run record per finished episode, appended and fsynced line by line, so a
+  crash can at worst tear the last line; a torn last line is detected and cut off before the next
+  append (and reported), never silently parsed.
+
+Episodes are keyed by ``(scene, seed, provenance, schedule)``; ``--resume`` skips keys already in
+``records.jsonl``, so an interrupted run continues with no lost and no duplicated episode.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Iterable, Iterator
+
+from guidefetch.errors import ConfigError, RecordError
+
+SCENES = ("home", "supermarket", "hospital")
+SCHEDULES = ("sequential", "parallel")
+PROVENANCES = ("scripted", "online")
+
+
+@dataclasses.dataclass(frozen=True, order=True)
+class Episode:
+    """One simulator execution: the paper's matched key (scene, seed, provenance, schedule)."""
+
+    scene: str
+    seed: int
+    provenance: str
+    schedule: str
+
+    @property
+    def id(self) -> str:
+        return f"{self.scene}-s{self.seed:02d}-{self.provenance}-{self.schedule}"
+
+    @property
+    def key(self) -> tuple[str, int, str, str]:
+        return (self.scene, self.seed, self.provenance, self.schedule)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self) | {"episode_id": self.id}
+
+
+def _split(value: str | Iterable[str], allowed: tuple[str, ...], what: str) -> list[str]:
+    items = [v.strip() for v in value.split(",")] if isinstance(value, str) else list(value)
+    items = [v for v in items if v]
+    bad = [v for v in items if v not in allowed]
+    if bad or not items:
+        raise ConfigError(f"{what}: expected a comma-separated subset of {', '.join(allowed)}; found {value!r}")
+    return list(dict.fromkeys(items))
+
+
+def parse_seeds(value: str | int) -> list[int]:
+    """``30`` → seeds 0..29; ``3-7`` → 3..7; ``1,4,9`` → those seeds."""
+    s = str(value).strip()
+    try:
+        if "," in s:
+            seeds = [int(x) for x in s.split(",") if x.strip()]
+        elif "-" in s:
+            lo, hi = (int(x) for x in s.split("-", 1))
+            seeds = list(range(lo, hi + 1))
+        else:
+            seeds = list(range(int(s)))
+    except ValueError:
+        raise ConfigError(f"--seeds: expected a count (30), a range (3-7) or a list (1,4,9); found {value!r}") from None
+    if not seeds or min(seeds) < 0:
+        raise ConfigError(f"--seeds: expected at least one non-negative seed; found {value!r}")
+    return sorted(set(seeds))
+
+
+def episode_list(scenes, seeds, provenances, schedules) -> list[Episode]:
+    """Full cross product in a stable order (scene, seed, provenance, schedule)."""
+    scenes = _split(scenes, SCENES, "--scenes")
+    provenances = _split(provenances, PROVENANCES, "--provenance")
+    schedules = _split(schedules, SCHEDULES, "--schedules")
+    seeds = parse_seeds(seeds) if not isinstance(seeds, list) else seeds
+    return [Episode(sc, sd, pv, sh) for sc in scenes for sd in seeds for pv in provenances for sh in schedules]
+
+
+def code_version() -> str:
+    """Package version plus the git commit (and ``-dirty``) when run from a checkout."""
+    from guidefetch import __version__
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev, dirty = "", ""
+    return f"{__version__}+{rev}{'-dirty' if dirty else ''}" if rev else __version__
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    """temp → fsync → rename, so a reader sees the old or the new file, never a torn one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    data = json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n"
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise RecordError(f"could not write {path}: {e.strerror or e} (earlier files are intact)") from e
+    _fsync_dir(path.parent)
+
+
+def _check_finite(obj, where: str = "record") -> None:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise RecordError(f"{where}: non-finite number {obj!r} (records hold only finite numbers or null)")
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _check_finite(v, f"{where}.{k}")
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            _check_finite(v, f"{where}[{i}]")
+
+
+class RecordStore:
+    """Append-only ``records.jsonl`` with torn-line repair and per-key uniqueness."""
+
+    def __init__(self, run_dir: str | Path):
+        self.dir = Path(run_dir)
+        self.path = self.dir / "records.jsonl"
+        self.repaired_bytes = 0
+
+    def repair(self) -> int:
+        """Cut a torn (unterminated or unparsable) last line; return the bytes removed."""
+        if not self.path.exists():
+            return 0
+        with open(self.path, "rb+") as f:
+            data = f.read()
+            if not data:
+                return 0
+            keep = len(data)
+            if not data.endswith(b"\n"):
+                keep = data.rfind(b"\n") + 1
+            else:
+                # A complete but corrupt last line (e.g. zero-filled block after a crash) is cut too.
+                start = data.rfind(b"\n", 0, len(data) - 1) + 1
+                try:
+                    json.loads(data[start:])
+                except ValueError:
+                    keep = start
+            if keep < len(data):
+                f.truncate(keep)
+                f.flush()
+                os.fsync(f.fileno())
+                self.repaired_bytes += len(data) - keep
+                print(f"records: repaired a torn last line in {self.path} ({len(data) - keep} bytes removed)",
+                      file=sys.stderr)
+            return len(data) - keep
+
+    def read(self) -> list[dict]:
+        if not self.path.exists():
+            return []
+        out = []
+        with open(self.path, encoding="utf-8") as f:
+            for n, line in enumerate(f, 1):
+                if not line.strip():
+                    continue
+                try:
+                    out.append(json.loads(line))
+                except ValueError as e:
+                    raise RecordError(f"{self.path}:{n}: not a JSON record ({e}); run with --resume to repair") from e
+        return out
+
+    def done_keys(self) -> set[tuple]:
+        return {(r["scene"], r["seed"], r["provenance"], r["schedule"]) for r in self.read()}
+
+    def iter_records(self) -> Iterator[dict]:
+        yield from self.read()
+
+    def append(self, record: dict) -> None:
+        _check_finite(record, record.get("episode_id", "record"))
+        line = json.dumps(record, sort_keys=True, allow_nan=False, separators=(",", ":")) + "\n"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        before = self.path.stat().st_size if self.path.exists() else 0
+        try:
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(line)
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as e:
+            # A partial write (e.g. ENOSPC) is cut back so earlier records stay intact and parseable.
+            try:
+                with open(self.path, "rb+") as f:
+                    f.truncate(before)
+            except OSError:
+                pass  # the next repair() cuts the torn line
+            raise RecordError(
+                f"could not append to {self.path}: {e.strerror or e}; earlier records are intact "
+                f"(free space and rerun with --resume)") from e
