@@ -1,0 +1,97 @@
+"""Every knob of online plan instantiation in one place (units in the names).
+
+:class:`ClientConfig` says which model answers (embedded SmolLM2, an OpenAI-compatible server or an
+Ollama server) and how hard to try: per-request timeout, overall deadline per plan, transport
+retries with exponential backoff, re-asks after a rejected plan, and the completion token budget.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+
+from guidefetch.errors import ConfigError
+
+APIS = ("openai", "ollama", "embedded")
+ENV_ENDPOINT = "GUIDEFETCH_LLM_ENDPOINT"
+ENV_MODEL = "GUIDEFETCH_LLM_MODEL"
+ENV_API = "GUIDEFETCH_LLM_API"
+
+
+@dataclass(frozen=True)
+class ClientConfig:
+    # "embedded" when no endpoint is configured
+    api: str = "embedded"
+    endpoint: str | None = None
+    model: str | None = None
+    # requests per plan, counting the first one and every re-ask (paper: rejected responses are
+    # stored and any new response undergoes the same checks)
+    max_attempts: int = 3
+    # completion budget of the first request; a truncated answer (finish_reason "length") is re-asked
+    # only with twice the budget, never with the same one, and never above max_tokens_limit
+    max_tokens: int = 512
+    max_tokens_limit: int = 2048
+    # one HTTP request (connect + full response); capped by what is left of the deadline
+    request_timeout_s: float = 120.0
+    # everything spent on one plan: all attempts, transport retries and backoff sleeps
+    deadline_s: float = 600.0
+    # transport retries per attempt on connection errors, timeouts, 429 and 5xx (not other 4xx)
+    max_retries: int = 3
+    backoff_initial_s: float = 0.5
+    backoff_max_s: float = 8.0
+    # deterministic decoding: greedy, fixed sampling seed
+    temperature: float = 0.0
+    sampling_seed: int = 0
+    # send the registry/schedule JSON schema as constrained-output format (grammar when embedded)
+    use_schema: bool = True
+    # embedded model only
+    embedded_n_threads: int = 2
+    embedded_n_ctx: int = 2048
+
+    def __post_init__(self):
+        if self.api not in APIS:
+            raise ConfigError(f"llm api: expected one of {', '.join(APIS)}, found {self.api!r}")
+        if self.api != "embedded" and not self.endpoint:
+            raise ConfigError(f"llm api {self.api!r} needs an endpoint (--endpoint or {ENV_ENDPOINT})")
+        if self.api != "embedded" and not self.model:
+            raise ConfigError(f"llm endpoint {self.endpoint} needs a model name (--model or {ENV_MODEL})")
+        for name in ("max_attempts", "max_tokens", "max_tokens_limit", "embedded_n_threads", "embedded_n_ctx"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"llm {name}: expected >= 1, found {getattr(self, name)}")
+        if self.max_retries < 0:
+            raise ConfigError(f"llm max_retries: expected >= 0, found {self.max_retries}")
+        for name in ("request_timeout_s", "deadline_s", "backoff_initial_s", "backoff_max_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"llm {name}: expected > 0 seconds, found {getattr(self, name)}")
+        if self.max_tokens > self.max_tokens_limit:
+            raise ConfigError(f"llm max_tokens {self.max_tokens} exceeds max_tokens_limit {self.max_tokens_limit}")
+
+    @classmethod
+    def resolve(cls, endpoint: str | None = None, model: str | None = None, api: str | None = None,
+                env: dict | None = None, **overrides) -> "ClientConfig":
+        """Flags win over the environment; no endpoint anywhere means the embedded model.
+
+        ``overrides`` with value None are ignored so CLI flags can be passed straight through.
+        """
+        env = os.environ if env is None else env
+        endpoint = endpoint or env.get(ENV_ENDPOINT) or None
+        model = model or env.get(ENV_MODEL) or None
+        api = api or env.get(ENV_API) or None
+        if endpoint is None:
+            if api not in (None, "embedded"):
+                raise ConfigError(f"llm api {api!r} needs an endpoint (--endpoint or {ENV_ENDPOINT})")
+            api = "embedded"
+        elif api is None:
+            api = "openai"
+        elif api == "embedded":
+            raise ConfigError(f"llm api 'embedded' takes no endpoint, found {endpoint!r}")
+        kw = {k: v for k, v in overrides.items() if v is not None}
+        unknown = set(kw) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ConfigError(f"llm config: unknown field(s) {sorted(unknown)}")
+        if "max_tokens" in kw and "max_tokens_limit" not in kw:
+            kw["max_tokens_limit"] = max(cls.max_tokens_limit, kw["max_tokens"])
+        return cls(api=api, endpoint=endpoint, model=model, **kw)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)

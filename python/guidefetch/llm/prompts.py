@@ -1,0 +1,190 @@
+"""Schedule-conditioned prompts (paper §4.1): what the planner model is told, byte for byte.
+
+A prompt lists the available robots with their capability sets, the four permitted skills, the
+registered targets of the scene (from ``_core.registry_json``), the selected schedule with its
+required structure in words, and the required JSON format. The schedule is an experimental
+condition chosen before prompting; the model does not pick it. The instruction wording comes from
+:mod:`guidefetch.llm.templates` (``seed % 4``), a held-out paraphrase, or free text.
+
+``Prompt.text`` is what the run record stores as ``prompt`` and hashes into ``prompt_sha256``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+
+from guidefetch import SCHEDULES
+from guidefetch.errors import ConfigError, RegistryError
+from guidefetch.llm.templates import N_TEMPLATES, PARAPHRASE_ID_BASE, PARAPHRASES, TEMPLATES
+
+# fixed order of the mission vocabulary (paper §3)
+SKILLS = ("navigate", "move", "grasp", "carry")
+
+SYSTEM_MESSAGE = (
+    "You are the mission planner of a two-robot guide-and-fetch team. You turn one instruction into "
+    "exactly four action records. You answer with one JSON object and nothing else."
+)
+
+STRUCTURE_IN_WORDS = {
+    "parallel": (
+        "exactly four actions in three steps. Step 1 holds two actions that start together: the guider "
+        "navigates to the final station and the fetcher moves to the pickup station. Step 2: the fetcher "
+        "grasps the object. Step 3: the fetcher carries the object to the final station."
+    ),
+    "sequential": (
+        "exactly four actions, all by the fetcher, one per step. Step 1: the fetcher moves to the final "
+        "station. Step 2: the fetcher moves to the pickup station. Step 3: the fetcher grasps the object. "
+        "Step 4: the fetcher carries the object to the final station. The guider gets no action."
+    ),
+}
+
+REASK_HEADER = "Your previous answer was rejected by the plan validator:"
+REASK_FOOTER = "Reply with one corrected JSON object in the required format and nothing else."
+
+
+@dataclass(frozen=True)
+class SceneView:
+    """The parts of a scene registry a prompt and a schema need (canonical ids only)."""
+
+    scene: str
+    robots: tuple[tuple[str, str, tuple[str, ...]], ...]  # (id, class, capabilities)
+    pickup: str
+    final: str
+    object: str
+    skills: tuple[str, ...]
+
+    @property
+    def robot_ids(self) -> tuple[str, ...]:
+        return tuple(r[0] for r in self.robots)
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        return (self.pickup, self.final, self.object)
+
+
+def _one_of_kind(items: list[dict], kind: str, where: str) -> str:
+    found = [s["id"] for s in items if s.get("kind") == kind]
+    if len(found) != 1:
+        raise RegistryError(f"{where}: expected exactly one {kind!r} entry, found {found}")
+    return found[0]
+
+
+@lru_cache(maxsize=None)
+def scene_view(scene: str) -> SceneView:
+    from guidefetch import _core
+
+    reg = json.loads(_core.registry_json(scene))
+    where = f"registry of scene {scene!r}"
+    try:
+        robots = tuple((r["id"], r.get("class", ""), tuple(r["capabilities"])) for r in reg["robots"])
+        stations = reg["stations"]
+        objects = reg["objects"]
+    except (KeyError, TypeError) as e:
+        raise RegistryError(f"{where}: expected robots/stations/objects, missing {e}") from None
+    if len(objects) != 1:
+        raise RegistryError(f"{where}: expected exactly one task object, found {[o.get('id') for o in objects]}")
+    skills = tuple(s["id"] if isinstance(s, dict) else s for s in reg.get("skills", SKILLS))
+    if set(skills) != set(SKILLS):
+        raise RegistryError(f"{where}: expected skills {list(SKILLS)}, found {list(skills)}")
+    return SceneView(
+        scene=scene, robots=robots,
+        pickup=_one_of_kind(stations, "pickup", where),
+        final=_one_of_kind(stations, "final", where),
+        object=objects[0]["id"],
+        skills=tuple(s for s in SKILLS),  # paper order, not registry order
+    )
+
+
+def _readable(ident: str) -> str:
+    return ident.replace("_", " ")
+
+
+def instruction_for(view: SceneView, schedule: str, seed: int = 0, instruction: str | None = None,
+                    paraphrase: int | None = None) -> tuple[str, int | None]:
+    """(instruction text, template_id). template_id is None for free text."""
+    _check_schedule(schedule)
+    if instruction is not None:
+        if not instruction.strip():
+            raise ConfigError("instruction: expected non-empty text, found an empty string")
+        return instruction.strip(), None
+    fill = dict(final=_readable(view.final), pickup=_readable(view.pickup), object=_readable(view.object))
+    if paraphrase is not None:
+        table = PARAPHRASES[schedule]
+        if not 0 <= paraphrase < len(table):
+            raise ConfigError(f"paraphrase: expected 0..{len(table) - 1} for schedule {schedule!r}, "
+                              f"found {paraphrase}")
+        return table[paraphrase].format(**fill), PARAPHRASE_ID_BASE + paraphrase
+    template_id = seed % N_TEMPLATES
+    return TEMPLATES[schedule][template_id].format(**fill), template_id
+
+
+def _check_schedule(schedule: str) -> None:
+    if schedule not in SCHEDULES:
+        raise ConfigError(f"schedule: expected one of {', '.join(SCHEDULES)}, found {schedule!r}")
+
+
+def render_user_message(view: SceneView, schedule: str, instruction: str) -> str:
+    robot_lines = "\n".join(f"- {rid} ({cls}): can {', '.join(caps)}" if cls else f"- {rid}: can {', '.join(caps)}"
+                            for rid, cls, caps in view.robots)
+    nsteps = 3 if schedule == "parallel" else 4
+    return "\n".join([
+        f"Instruction: {instruction}",
+        "",
+        "Available robots (id, body, skills it can perform):",
+        robot_lines,
+        "",
+        f"Permitted skills: {', '.join(view.skills)}.",
+        "",
+        "Registered targets (use these ids exactly):",
+        f"- {view.pickup}: pickup station, where the {view.object} waits",
+        f"- {view.final}: final station, the shared goal",
+        f"- {view.object}: the task object",
+        "",
+        f"Selected schedule: {schedule} (fixed by the experiment; do not change it).",
+        f"Required structure: {STRUCTURE_IN_WORDS[schedule]}",
+        "",
+        "Required JSON format: one JSON object, no prose, no code fences:",
+        '{"actions": [{"step": <integer>, "robot": "<robot id>", "skill": "<skill>", '
+        '"target": "<target id>", "params": {}}, ...]}',
+        f'"step" is the integer dependency level 1..{nsteps}. Only carry has parameters: '
+        '"params": {"destination": "<final station id>"}; every other action has "params": {}.',
+    ])
+
+
+@dataclass(frozen=True)
+class Prompt:
+    scene: str
+    schedule: str
+    template_id: int | None
+    instruction: str
+    messages: tuple[dict, ...]  # chat messages of the first request
+
+    @property
+    def text(self) -> str:
+        """The stored prompt: every message of the first request, role-tagged."""
+        return "\n\n".join(f"[{m['role']}]\n{m['content']}" for m in self.messages)
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
+
+
+def build_prompt(scene: str, schedule: str, seed: int = 0, instruction: str | None = None,
+                 paraphrase: int | None = None) -> Prompt:
+    view = scene_view(scene)
+    text, template_id = instruction_for(view, schedule, seed, instruction, paraphrase)
+    messages = (
+        {"role": "system", "content": SYSTEM_MESSAGE},
+        {"role": "user", "content": render_user_message(view, schedule, text)},
+    )
+    return Prompt(scene=scene, schedule=schedule, template_id=template_id, instruction=text, messages=messages)
+
+
+def reask_message(errors: list[dict]) -> str:
+    """The user turn appended after a rejected answer: every validation message, then the ask."""
+    lines = [REASK_HEADER]
+    lines += [f"- [{e.get('rule', 'error')}] {e.get('message', '')}" for e in errors]
+    lines.append(REASK_FOOTER)
+    return "\n".join(lines)

@@ -1,0 +1,216 @@
+"""Online plan provenance: instantiate plans from a model, with every attempt on the record.
+
+No fallback, no replay: every call makes new requests; nothing is cached or substituted. Per plan:
+
+1. build the schedule-conditioned prompt (template ``seed % 4``) and the registry/schedule schema;
+2. ask; classify the attempt:
+   - ``accepted``  — ``_core.validate_plan`` accepts the text (same parser/validator as scripted plans);
+   - ``rejected``  — parse or validation errors; stored with the messages, then re-asked with the
+     answer and those messages appended to the conversation;
+   - ``truncated`` — finish_reason ``length`` (cut off by the token budget). Never re-asked with the
+     same budget: the next attempt repeats the same conversation with twice the budget (capped at
+     ``max_tokens_limit``); when the budget is already at the cap, instantiation stops;
+   - ``error``     — the request failed after the client's bounded transport retries (connection,
+     timeout, deadline, HTTP status, malformed body). Terminal: retrying is the client's job.
+3. stop at the first accepted attempt or after ``max_attempts`` attempts. Without an accepted attempt
+   the outcome is plan-invalid: ``first_failed_gate`` ``plan.invalid``; the runner still counts the
+   episode in every denominator and never simulates it.
+
+``agreement_with_scripted`` is true iff a plan was accepted and its normalized plan equals the
+normalized scripted reference of the same (scene, schedule) on canonical JSON; false otherwise
+(an invalid online plan does not agree).
+"""
+from __future__ import annotations
+
+import json
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+from guidefetch.errors import PlanParseError, PlanValidationError
+from guidefetch.llm.clients import Deadline, LLMRequestError, make_client
+from guidefetch.llm.config import ClientConfig
+from guidefetch.llm.prompts import build_prompt, reask_message
+from guidefetch.llm.schema import plan_json_schema
+
+PROVENANCE = "online"
+OUTCOMES = ("accepted", "rejected", "truncated", "error")
+GATE_PLAN_INVALID = "plan.invalid"
+
+
+def canonical_json(obj) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+
+
+def validate_text(text: str, scene: str, schedule: str) -> dict:
+    """``_core.validate_plan`` verdict; a parse error raised by the core becomes a rejection."""
+    from guidefetch import _core
+
+    try:
+        verdict = json.loads(_core.validate_plan(text, scene, schedule))
+    except (PlanParseError, PlanValidationError) as e:
+        errors = e.violations or [{"rule": type(e).__name__, "message": str(e)}]
+        return {"accepted": False, "plan": None, "errors": errors, "notes": [], "levels": None}
+    verdict.setdefault("errors", [])
+    return verdict
+
+
+@lru_cache(maxsize=None)
+def scripted_reference(scene: str, schedule: str) -> str:
+    """Canonical JSON of the normalized scripted reference plan (through the same validator)."""
+    from guidefetch import _core
+
+    verdict = validate_text(_core.scripted_plan_json(scene, schedule), scene, schedule)
+    if not verdict["accepted"]:
+        raise PlanValidationError(f"scripted reference plan of {scene}/{schedule} is rejected by the validator",
+                                  verdict["errors"])
+    return canonical_json(verdict["plan"])
+
+
+@dataclass
+class PlanOutcome:
+    """One online plan instantiation: the "plan" and "llm" parts of a run record, and more."""
+
+    scene: str
+    seed: int
+    schedule: str
+    accepted: bool
+    raw: str | None
+    normalized: dict | None
+    validation: dict  # {"accepted": bool, "errors": [...]}
+    levels: list | None
+    agreement_with_scripted: bool
+    llm: dict
+    plan_s: float
+    notes: list = field(default_factory=list)
+    compiled: str | None = None  # _core.compile_plan output, the executor's input; None if invalid
+
+    provenance = PROVENANCE
+
+    @property
+    def episode_id(self) -> str:
+        return f"{self.scene}-s{self.seed:02d}-{PROVENANCE}-{self.schedule}"
+
+    @property
+    def first_failed_gate(self) -> str | None:
+        return None if self.accepted else GATE_PLAN_INVALID
+
+    def plan_record(self) -> dict:
+        """The run record's "plan" object."""
+        return {"raw": self.raw, "normalized": self.normalized, "validation": self.validation,
+                "levels": self.levels, "agreement_with_scripted": self.agreement_with_scripted}
+
+    def to_cli_json(self) -> dict:
+        return {"ok": True, "episode_id": self.episode_id, "scene": self.scene, "seed": self.seed,
+                "schedule": self.schedule, "provenance": PROVENANCE, "accepted": self.accepted,
+                "first_failed_gate": self.first_failed_gate, "raw": self.raw, "normalized": self.normalized,
+                "validation": self.validation, "levels": self.levels, "notes": self.notes,
+                "agreement_with_scripted": self.agreement_with_scripted, "plan_s": self.plan_s, "llm": self.llm}
+
+
+def _attempt(raw, latency_s, prompt_tokens, completion_tokens, finish_reason, outcome, errors) -> dict:
+    assert outcome in OUTCOMES
+    return {"raw_response": raw, "latency_s": float(latency_s), "prompt_tokens": prompt_tokens,
+            "completion_tokens": completion_tokens, "finish_reason": finish_reason, "outcome": outcome,
+            "errors": list(errors)}
+
+
+def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig, *, client=None,
+                     instruction: str | None = None, paraphrase: int | None = None) -> PlanOutcome:
+    """Ask for one plan until accepted, out of attempts, out of budget, or the transport fails."""
+    started = time.monotonic()
+    prompt = build_prompt(scene, schedule, seed, instruction=instruction, paraphrase=paraphrase)
+    schema = plan_json_schema(scene, schedule) if config.use_schema else None
+    client = client if client is not None else make_client(config)
+    deadline = Deadline(config.deadline_s)
+    messages = list(prompt.messages)
+    max_tokens = config.max_tokens
+    attempts: list[dict] = []
+    verdict = None
+    last_raw = None
+    last_errors: list[dict] = []
+
+    for _ in range(config.max_attempts):
+        try:
+            res = client.chat(messages, schema, max_tokens, deadline)
+        except LLMRequestError as e:
+            attempts.append(_attempt(None, e.latency_s, None, None, None, "error", e.violations))
+            last_errors = e.violations
+            break
+        last_raw = res.text
+        if res.finish_reason == "length":
+            cut = {"rule": "llm.truncated",
+                   "message": f"output cut off by the token limit of {max_tokens} completion tokens "
+                              f"(finish_reason 'length', {res.completion_tokens} tokens)"}
+            attempts.append(_attempt(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
+                                     res.finish_reason, "truncated", res.errors + [cut]))
+            last_errors = [cut]
+            if max_tokens >= config.max_tokens_limit:
+                break  # the same budget would cut it off again
+            max_tokens = min(2 * max_tokens, config.max_tokens_limit)
+            continue
+        v = validate_text(res.text, scene, schedule)
+        outcome = "accepted" if v["accepted"] else "rejected"
+        attempts.append(_attempt(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
+                                 res.finish_reason, outcome, res.errors + v["errors"]))
+        if v["accepted"]:
+            verdict = v
+            break
+        last_errors = v["errors"]
+        messages += [{"role": "assistant", "content": res.text},
+                     {"role": "user", "content": reask_message(v["errors"])}]
+
+    accepted = verdict is not None
+    normalized = verdict["plan"] if accepted else None
+    compiled = None
+    agreement = False
+    if accepted:
+        from guidefetch import _core
+
+        agreement = canonical_json(normalized) == scripted_reference(scene, schedule)
+        compiled = _core.compile_plan(canonical_json(normalized), schedule)
+    llm = {"model": client.model_id, "endpoint": client.endpoint, "client": client.name,
+           "prompt": prompt.text, "prompt_sha256": prompt.sha256, "template_id": prompt.template_id,
+           "attempts": attempts, "fallback": False, "replay": False}
+    return PlanOutcome(
+        scene=scene, seed=seed, schedule=schedule, accepted=accepted,
+        raw=last_raw, normalized=normalized,
+        validation={"accepted": accepted, "errors": [] if accepted else list(last_errors)},
+        levels=verdict.get("levels") if accepted else None,
+        agreement_with_scripted=agreement, llm=llm, plan_s=time.monotonic() - started,
+        notes=list(verdict.get("notes", [])) if accepted else [], compiled=compiled,
+    )
+
+
+def instantiate_online_plans(episodes, client_config: ClientConfig, max_workers: int = 4,
+                             progress: bool = True) -> list[PlanOutcome]:
+    """One fresh online plan per ``(scene, seed, schedule)``, in input order.
+
+    HTTP requests run concurrently on ``max_workers`` threads; the embedded model is one shared
+    instance, so its plans run one at a time (each plan's deadline starts when its turn comes).
+    """
+    episodes = [tuple(e) for e in episodes]
+    if not episodes:
+        return []
+    client = make_client(client_config)
+    workers = 1 if client.name == "embedded" else max(1, min(max_workers, len(episodes)))
+    results: list[PlanOutcome | None] = [None] * len(episodes)
+    try:
+        from tqdm import tqdm
+    except ImportError:  # tqdm is a dependency; degrade to no bar rather than fail
+        tqdm = None
+    bar = tqdm(total=len(episodes), desc=f"online plans ({client.name})", unit="plan",
+               disable=not progress or None) if tqdm else None
+    try:
+        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="guidefetch-llm") as pool:
+            futures = {pool.submit(instantiate_plan, scene, seed, schedule, client_config, client=client): i
+                       for i, (scene, seed, schedule) in enumerate(episodes)}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                if bar is not None:
+                    bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return results  # type: ignore[return-value]
