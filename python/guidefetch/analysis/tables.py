@@ -1,0 +1,403 @@
+"""The paper's tables (Sec. 6) computed from the flat record frame of :mod:`.load`.
+
+Each builder returns a :class:`Table`: ``frame`` holds the numbers (written as CSV, one column
+per quantity, units in the names), ``display`` the same rows as text for Markdown and LaTeX.
+Definitions (the paper's, made precise where it leaves a choice):
+
+- **Denominators** count every episode of the group: failures and plan-invalid episodes
+  (``first_failed_gate == "plan.invalid"``, never simulated) are included, never replaced.
+- **Table 1** normalized-plan agreement: *pairs* are online episodes that have a scripted
+  episode with the same (scene, seed, schedule); *matched* are those with
+  ``plan.agreement_with_scripted == true`` (null counts as not matched). Success is given per
+  provenance and, per schedule, once per (scene, seed) *case* — the paper's view — but only when
+  both provenances exist for every case and agree on success in all of them; otherwise the case
+  row says how many cases differ and gives no rate.
+- **Table 2** (one per provenance): *pairs* are (scene, seed) with both schedules successful
+  within that provenance (common successes). Makespans and distances are means over those pairs;
+  distance is ``paths_m.total`` (all active robots). Ratio = mean T_seq / mean T_par, saving =
+  1 − mean T_par / mean T_seq, reduction = mean(T_seq − T_par) with a paired percentile bootstrap
+  interval and a sign-flip p-value (:mod:`.stats`), per scene and over all scenes.
+- **Table 3** object rise over every successful *scripted* episode (both schedules), in mm.
+- **Discordance** per provenance: (scene, seed) with both schedules present, split into both
+  succeed / sequential only / parallel only / neither.
+- **Failure taxonomy** counts each distinct (scene, schedule, seed) case once. A case is a
+  failure if any of its provenance episodes failed; its gate is the ``first_failed_gate`` of
+  the first failed episode in provenance order (scripted, online). A case is *concordant* when
+  every provenance episode failed with that same gate; discordant cases (e.g. an online
+  plan-invalid episode whose scripted twin succeeded) are counted once and reported in
+  ``discordant_cases``. ``also_failed`` lists the other checks in the chosen episode's
+  ``failed_checks`` (e.g. a lost final contact that also exceeded tilt).
+- **Trajectory decomposition** over the Table 2 common-success pairs: fetcher unloaded visit
+  (``fetcher.start_final``), pickup approach (``fetcher.final_pickup`` + ``fetcher.start_pickup``,
+  whichever the schedule used), loaded delivery (``fetcher.pickup_final``), guider route
+  (``guider.start_final``); the parts sum to the Table 2 distance.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+
+from guidefetch.analysis import stats
+from guidefetch.analysis.config import (
+    BOOTSTRAP_RESAMPLES,
+    CONFIDENCE,
+    DEFAULT_SEED,
+    PLAN_INVALID_GATE,
+    PROVENANCE_ORDER,
+    SCENE_ORDER,
+    SCHEDULE_ORDER,
+    SIGNFLIP_DRAWS,
+)
+
+ALL = "All"  # the row over every scene
+
+
+@dataclass
+class Table:
+    """One rendered table: numbers (``frame``) and their text form (``display``)."""
+
+    name: str  # file stem in tables/
+    caption: str
+    frame: pl.DataFrame
+    display: pl.DataFrame
+    notes: list[str] = field(default_factory=list)
+
+
+# ---------------------------------------------------------------- formatting helpers
+
+def _nan(x) -> bool:
+    return x is None or (isinstance(x, float) and math.isnan(x))
+
+
+def fnum(x, digits: int = 2) -> str:
+    return "—" if _nan(x) else f"{x:.{digits}f}"
+
+
+def fpct(x, digits: int = 1) -> str:
+    return "—" if _nan(x) else f"{100.0 * x:.{digits}f}%"
+
+
+def fratio(x) -> str:
+    return "—" if _nan(x) else f"{x:.2f}×"
+
+
+def fp(p) -> str:
+    if _nan(p):
+        return "—"
+    return "<0.001" if p < 0.001 else f"{p:.3f}"
+
+
+def frac(k, n) -> str:
+    return "—" if k is None or n is None else f"{k}/{n}"
+
+
+def fsuccess(k, n, lo, hi) -> str:
+    if k is None or n is None:
+        return "—"
+    rate = k / n if n else math.nan
+    return f"{k}/{n} ({fpct(rate)}; 95% CI [{100 * lo:.1f}, {100 * hi:.1f}])"
+
+
+def _rank(col: str, order: tuple[str, ...]) -> pl.Expr:
+    """Sort key: known names in the paper's order, unknown ones after, alphabetically."""
+    return pl.col(col).replace_strict({v: i for i, v in enumerate(order)}, default=len(order),
+                                      return_dtype=pl.Int64)
+
+
+def scenes_of(df: pl.DataFrame) -> list[str]:
+    names = df.get_column("scene").unique().to_list()
+    return sorted(names, key=lambda s: (SCENE_ORDER.index(s) if s in SCENE_ORDER else len(SCENE_ORDER), s))
+
+
+def provenances_of(df: pl.DataFrame) -> list[str]:
+    present = set(df.get_column("provenance").unique().to_list())
+    return [p for p in PROVENANCE_ORDER if p in present]
+
+
+def _wilson_cols(k: int, n: int) -> dict:
+    lo, hi = stats.wilson_interval(k, n)
+    return {"k": k, "n": n, "rate": (k / n if n else math.nan), "ci_lo": lo, "ci_hi": hi}
+
+
+# ---------------------------------------------------------------- Table 1
+
+def table1(df: pl.DataFrame) -> Table:
+    """Normalized-plan agreement and operational success with Wilson 95 % intervals."""
+    rows: list[dict] = []
+    online = df.filter(pl.col("provenance") == "online")
+    scripted = df.filter(pl.col("provenance") == "scripted")
+    if online.height:
+        paired = online.join(scripted.select("scene", "seed", "schedule"), on=["scene", "seed", "schedule"], how="semi")
+        k = int(paired.get_column("plan.agreement_with_scripted").fill_null(False).sum())
+        rows.append({"evaluation": "Normalized-plan agreement", "provenance": "online", "scope": "pairs",
+                     "plan_invalid": int((paired.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
+                     **_wilson_cols(k, paired.height)})
+    for sched in SCHEDULE_ORDER:
+        part = df.filter(pl.col("schedule") == sched)
+        label = f"{sched.capitalize()} success"
+        for prov in provenances_of(part):
+            g = part.filter(pl.col("provenance") == prov)
+            rows.append({"evaluation": label, "provenance": prov, "scope": "episodes",
+                         "plan_invalid": int((g.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
+                         **_wilson_cols(int(g.get_column("success").sum()), g.height)})
+        if len(provenances_of(part)) == 2:
+            wide = (part.select("scene", "seed", "provenance", "success", "first_failed_gate")
+                    .pivot(on="provenance", index=["scene", "seed"], values="success"))
+            n_cases = wide.height
+            complete = wide.filter(pl.col("scripted").is_not_null() & pl.col("online").is_not_null())
+            differ = n_cases - complete.filter(pl.col("scripted") == pl.col("online")).height
+            base = {"evaluation": label, "provenance": "once per case", "scope": "cases",
+                    "plan_invalid": int(part.filter(pl.col("first_failed_gate") == PLAN_INVALID_GATE)
+                                        .select("scene", "seed").unique().height)}
+            if differ == 0:
+                rows.append(base | _wilson_cols(int(complete.get_column("scripted").sum()), n_cases))
+            else:
+                rows.append(base | {"k": None, "n": n_cases, "rate": math.nan, "ci_lo": math.nan,
+                                    "ci_hi": math.nan, "cases_differ": differ})
+    frame = pl.DataFrame(rows, schema={"evaluation": pl.Utf8, "provenance": pl.Utf8, "scope": pl.Utf8,
+                                       "k": pl.Int64, "n": pl.Int64, "rate": pl.Float64, "ci_lo": pl.Float64,
+                                       "ci_hi": pl.Float64, "plan_invalid": pl.Int64, "cases_differ": pl.Int64})
+    disp = []
+    for r in frame.iter_rows(named=True):
+        if r["scope"] == "pairs":
+            result = f"{r['k']}/{r['n']} matched"
+        elif r["k"] is None:
+            result = f"not collapsed: {r['cases_differ']} of {r['n']} cases differ between provenances"
+        else:
+            result = fsuccess(r["k"], r["n"], r["ci_lo"], r["ci_hi"])
+        disp.append({"Evaluation": r["evaluation"], "Provenance": r["provenance"],
+                     "Scope": f"{r['n']} {r['scope']}", "Result": result,
+                     "Plan-invalid": str(r["plan_invalid"])})
+    return Table("table1_success", "Normalized-plan agreement and operational success (Wilson 95% CI; "
+                 "failures and plan-invalid episodes in every denominator).", frame, pl.DataFrame(disp))
+
+
+# ---------------------------------------------------------------- Table 2
+
+def common_success_pairs(df: pl.DataFrame, provenance: str) -> pl.DataFrame:
+    """(scene, seed) where both schedules succeeded within ``provenance``, wide by schedule.
+
+    Columns: scene, seed, and per schedule s ∈ {seq, par}: ``makespan_s_{s}``,
+    ``distance_m_{s}`` (paths_m.total) and the four trajectory parts ``*_m_{s}``.
+    """
+    g = df.filter((pl.col("provenance") == provenance) & pl.col("success"))
+    cols = [
+        pl.col("makespan_s"),
+        pl.col("paths_m.total").alias("distance_m"),
+        pl.col("segments_m.fetcher.start_final").alias("unloaded_visit_m"),
+        pl.sum_horizontal("segments_m.fetcher.final_pickup", "segments_m.fetcher.start_pickup").alias("pickup_approach_m"),
+        pl.col("segments_m.fetcher.pickup_final").alias("loaded_delivery_m"),
+        pl.col("segments_m.guider.start_final").alias("guider_route_m"),
+    ]
+    seq = g.filter(pl.col("schedule") == "sequential").select("scene", "seed", *cols)
+    par = g.filter(pl.col("schedule") == "parallel").select("scene", "seed", *cols)
+    return (seq.join(par, on=["scene", "seed"], how="inner", suffix="_par")
+            .rename({c: f"{c}_seq" for c in seq.columns if c not in ("scene", "seed")})
+            .sort(_rank("scene", SCENE_ORDER), "scene", "seed"))
+
+
+def _reduction(seq: np.ndarray, par: np.ndarray, seed: int, n_resamples: int, n_draws: int) -> dict:
+    b = stats.paired_bootstrap(seq, par, seed=seed, n_resamples=n_resamples)
+    s = stats.sign_flip_test(seq - par, seed=seed, n_draws=n_draws)
+    return {"reduction_s": b.mean, "reduction_ci_lo_s": b.lo, "reduction_ci_hi_s": b.hi,
+            "sign_flip_p": s.p_value, "sign_flip_exact": s.exact}
+
+
+def table2(df: pl.DataFrame, provenance: str, *, seed: int = DEFAULT_SEED,
+           n_resamples: int = BOOTSTRAP_RESAMPLES, n_draws: int = SIGNFLIP_DRAWS) -> Table:
+    """Per-scene success, common-success makespan and distance, and the paired reduction."""
+    g = df.filter(pl.col("provenance") == provenance)
+    pairs = common_success_pairs(df, provenance)
+    succ = g.group_by("scene", "schedule").agg(pl.col("success").sum().alias("k"), pl.len().alias("n"))
+    rows = []
+    for scene in [*scenes_of(g), ALL]:
+        if scene == ALL:
+            s, p = succ, pairs
+        else:
+            s, p = succ.filter(pl.col("scene") == scene), pairs.filter(pl.col("scene") == scene)
+        ks = {sch: (int(s.filter(pl.col("schedule") == sch)["k"].sum()), int(s.filter(pl.col("schedule") == sch)["n"].sum()))
+              for sch in SCHEDULE_ORDER}
+        tseq = p.get_column("makespan_s_seq").to_numpy()
+        tpar = p.get_column("makespan_s_par").to_numpy()
+        mseq = float(tseq.mean()) if tseq.size else math.nan
+        mpar = float(tpar.mean()) if tpar.size else math.nan
+        rows.append({
+            "scene": scene, "seq_success": ks["sequential"][0], "seq_n": ks["sequential"][1],
+            "par_success": ks["parallel"][0], "par_n": ks["parallel"][1], "pairs": p.height,
+            "seq_makespan_s": mseq, "par_makespan_s": mpar,
+            "ratio": mseq / mpar if tseq.size else math.nan,
+            "saving": 1.0 - mpar / mseq if tseq.size else math.nan,
+            "seq_distance_m": float(p["distance_m_seq"].mean()) if p.height else math.nan,
+            "par_distance_m": float(p["distance_m_par"].mean()) if p.height else math.nan,
+            **_reduction(tseq, tpar, seed, n_resamples, n_draws),
+        })
+    frame = pl.DataFrame(rows)
+    disp = pl.DataFrame([{
+        "Scene": r["scene"], "Seq. success": frac(r["seq_success"], r["seq_n"]),
+        "Par. success": frac(r["par_success"], r["par_n"]), "Pairs": str(r["pairs"]),
+        "Seq. [s]": fnum(r["seq_makespan_s"]), "Par. [s]": fnum(r["par_makespan_s"]),
+        "Ratio": fratio(r["ratio"]), "Saving": fpct(r["saving"]),
+        "Seq. [m]": fnum(r["seq_distance_m"]), "Par. [m]": fnum(r["par_distance_m"]),
+        "Reduction [s] (95% CI)": f"{fnum(r['reduction_s'])} [{fnum(r['reduction_ci_lo_s'])}, {fnum(r['reduction_ci_hi_s'])}]",
+        "Sign-flip p": fp(r["sign_flip_p"]),
+    } for r in frame.iter_rows(named=True)])
+    o = frame.row(frame.height - 1, named=True)
+    note = (f"{provenance}: across {o['pairs']} common-success pairs mean makespan falls from "
+            f"{fnum(o['seq_makespan_s'])} to {fnum(o['par_makespan_s'])} s ({fratio(o['ratio'])}; saving "
+            f"{fpct(o['saving'])}); paired reduction {fnum(o['reduction_s'])} s, bootstrap "
+            f"{int(CONFIDENCE * 100)}% interval [{fnum(o['reduction_ci_lo_s'])}, {fnum(o['reduction_ci_hi_s'])}] s "
+            f"({n_resamples} resamples, seed {seed}), sign-flip p {fp(o['sign_flip_p'])} "
+            f"({'exact' if o['sign_flip_exact'] else f'{n_draws} draws'}).")
+    return Table(f"table2_makespan_{provenance}",
+                 f"Common-success timing and total robot distance ({provenance} plans). Ratio is Seq. "
+                 "makespan divided by Par. makespan; distance sums all active robots.", frame, disp, [note])
+
+
+# ---------------------------------------------------------------- Table 3
+
+def table3(df: pl.DataFrame) -> Table:
+    """Object rise (mm) in successful scripted episodes, per scene and overall."""
+    g = df.filter((pl.col("provenance") == "scripted") & pl.col("success"))
+    agg = [pl.len().alias("episodes"),
+           (pl.col("lift.peak_rise_m").mean() * 1000.0).alias("peak_rise_mm"),
+           (pl.col("lift.retained_rise_m").mean() * 1000.0).alias("retained_rise_mm")]
+    per = g.group_by("scene").agg(agg).sort(_rank("scene", SCENE_ORDER), "scene")
+    total = g.select(agg).with_columns(pl.lit(ALL).alias("scene")).select(per.columns)
+    frame = pl.concat([per, total]).with_columns(pl.col("episodes").cast(pl.Int64))
+    disp = pl.DataFrame([{"Scene": r["scene"], "Successful episodes": str(r["episodes"]),
+                          "Peak rise [mm]": fnum(r["peak_rise_mm"]), "Retained rise [mm]": fnum(r["retained_rise_mm"])}
+                         for r in frame.iter_rows(named=True)])
+    return Table("table3_lift", "Object rise in successful scripted episodes, measured before post-lift "
+                 "object synchronization.", frame, disp)
+
+
+# ---------------------------------------------------------------- discordance
+
+def discordance(df: pl.DataFrame) -> Table:
+    """Per provenance and scene: matched seeds by which schedules succeeded."""
+    wide = (df.select("scene", "seed", "provenance", "schedule", "success")
+            .pivot(on="schedule", index=["scene", "seed", "provenance"], values="success"))
+    for sch in SCHEDULE_ORDER:
+        if sch not in wide.columns:
+            wide = wide.with_columns(pl.lit(None, pl.Boolean).alias(sch))
+    wide = wide.filter(pl.col("sequential").is_not_null() & pl.col("parallel").is_not_null())
+    s, p = pl.col("sequential"), pl.col("parallel")
+    agg = [pl.len().alias("matched_seeds"), (s & p).sum().alias("both"), (s & ~p).sum().alias("seq_only"),
+           (~s & p).sum().alias("par_only"), (~s & ~p).sum().alias("neither")]
+    per = wide.group_by("provenance", "scene").agg(agg)
+    tot = wide.group_by("provenance").agg(agg).with_columns(pl.lit(ALL).alias("scene")).select(per.columns)
+    frame = (pl.concat([per, tot]).with_columns(pl.col(c).cast(pl.Int64) for c in ("matched_seeds", "both", "seq_only", "par_only", "neither"))
+             .with_columns((pl.col("seq_only") + pl.col("par_only")).alias("discordant"))
+             .sort(_rank("provenance", PROVENANCE_ORDER), _rank("scene", (*SCENE_ORDER, ALL)), "scene"))
+    disp = frame.select(pl.col("provenance").alias("Provenance"), pl.col("scene").alias("Scene"),
+                        *[pl.col(c).cast(pl.Utf8).alias(h) for c, h in
+                          (("matched_seeds", "Matched seeds"), ("both", "Both"), ("seq_only", "Seq. only"),
+                           ("par_only", "Par. only"), ("neither", "Neither"), ("discordant", "Discordant"))])
+    return Table("discordance", "Schedule outcomes per matched seed.", frame, disp)
+
+
+# ---------------------------------------------------------------- failure taxonomy
+
+def failure_cases(df: pl.DataFrame) -> pl.DataFrame:
+    """One row per failed (scene, schedule, seed) case, provenance duplicates collapsed.
+
+    Columns: scene, schedule, seed, gate, also_failed (list), provenances_failed (list),
+    n_episodes, concordant.
+    """
+    ranked = df.with_columns(_rank("provenance", PROVENANCE_ORDER).alias("_r")).sort("_r")
+    failed = ~pl.col("success")
+    cases = ranked.group_by("scene", "schedule", "seed", maintain_order=True).agg(
+        pl.len().alias("n_episodes"),
+        failed.sum().alias("n_failed"),
+        pl.col("first_failed_gate").filter(failed).first().alias("gate"),
+        pl.col("failed_checks").filter(failed).first().alias("checks"),
+        pl.col("first_failed_gate").filter(failed).n_unique().alias("n_gates"),
+        pl.col("provenance").filter(failed).alias("provenances_failed"),
+    )
+    return (cases.filter(pl.col("n_failed") > 0)
+            .with_columns(((pl.col("n_failed") == pl.col("n_episodes")) & (pl.col("n_gates") == 1)).alias("concordant"),
+                          pl.col("checks").list.set_difference(pl.concat_list(pl.col("gate"))).alias("also_failed"))
+            .select("scene", "schedule", "seed", "gate", "also_failed", "provenances_failed", "n_episodes", "concordant")
+            .sort(_rank("scene", SCENE_ORDER), "scene", _rank("schedule", SCHEDULE_ORDER), "seed"))
+
+
+def failure_taxonomy(df: pl.DataFrame) -> Table:
+    """Failed cases by first failed gate and schedule (each scene–schedule–seed once)."""
+    cases = failure_cases(df)
+    episodes = df.filter(~pl.col("success"))
+    rows = []
+    for gate in cases.get_column("gate").unique().to_list():
+        c = cases.filter(pl.col("gate") == gate)
+        also = c.select(pl.col("also_failed").explode().drop_nulls()).get_column("also_failed").value_counts(sort=True)
+        rows.append({
+            "gate": gate,
+            "sequential": int((c["schedule"] == "sequential").sum()),
+            "parallel": int((c["schedule"] == "parallel").sum()),
+            "cases": c.height,
+            "concordant_cases": int(c["concordant"].sum()),
+            "scripted_episodes": int(episodes.filter((pl.col("first_failed_gate") == gate) & (pl.col("provenance") == "scripted")).height),
+            "online_episodes": int(episodes.filter((pl.col("first_failed_gate") == gate) & (pl.col("provenance") == "online")).height),
+            "also_failed": "; ".join(f"{r['also_failed']} ({r['count']})" for r in also.iter_rows(named=True)),
+        })
+    schema = {"gate": pl.Utf8, "sequential": pl.Int64, "parallel": pl.Int64, "cases": pl.Int64,
+              "concordant_cases": pl.Int64, "scripted_episodes": pl.Int64, "online_episodes": pl.Int64,
+              "also_failed": pl.Utf8}
+    frame = pl.DataFrame(rows, schema=schema).sort(["cases", "gate"], descending=[True, False])
+    tot = {"gate": "total", **{c: int(frame[c].sum()) for c in list(schema)[1:-1]}, "also_failed": ""}
+    frame = pl.concat([frame, pl.DataFrame([tot], schema=schema)])
+    disp = frame.select(pl.col("gate").alias("First failed gate"),
+                        *[pl.col(c).cast(pl.Utf8).alias(h) for c, h in
+                          (("sequential", "Seq."), ("parallel", "Par."), ("cases", "Cases"),
+                           ("concordant_cases", "Concordant"), ("scripted_episodes", "Scripted ep."),
+                           ("online_episodes", "Online ep."))],
+                        pl.col("also_failed").alias("Also failed"))
+    n_disc = int(cases.height - cases["concordant"].sum())
+    notes = [f"{cases.height} distinct failed scene-schedule-seed cases; {n_disc} discordant across provenances "
+             "(gate taken from the scripted episode when it failed)."]
+    return Table("failure_taxonomy", "Failures by first failed gate, each distinct scene–schedule–seed "
+                 "case counted once.", frame, disp, notes)
+
+
+# ---------------------------------------------------------------- trajectory decomposition
+
+PARTS = (("unloaded_visit_m", "Fetcher unloaded visit [m]"), ("pickup_approach_m", "Pickup approach [m]"),
+         ("loaded_delivery_m", "Loaded delivery [m]"), ("guider_route_m", "Guider route [m]"))
+
+
+def trajectory(df: pl.DataFrame) -> Table:
+    """Mean route segments per provenance, scene and schedule over common-success pairs."""
+    rows = []
+    for prov in provenances_of(df):
+        pairs = common_success_pairs(df, prov)
+        for scene in [*scenes_of(df), ALL]:
+            p = pairs if scene == ALL else pairs.filter(pl.col("scene") == scene)
+            for sch, suf in (("sequential", "seq"), ("parallel", "par")):
+                r = {"provenance": prov, "scene": scene, "schedule": sch, "pairs": p.height}
+                for part, _ in PARTS:
+                    v = p.get_column(f"{part}_{suf}").mean() if p.height else None
+                    r[part] = math.nan if v is None else float(v)
+                v = p.get_column(f"distance_m_{suf}").mean() if p.height else None
+                r["total_m"] = math.nan if v is None else float(v)
+                rows.append(r)
+    frame = pl.DataFrame(rows, schema={"provenance": pl.Utf8, "scene": pl.Utf8, "schedule": pl.Utf8,
+                                       "pairs": pl.Int64, **{p: pl.Float64 for p, _ in PARTS},
+                                       "total_m": pl.Float64})
+    disp = frame.select(pl.col("provenance").alias("Provenance"), pl.col("scene").alias("Scene"),
+                        pl.col("schedule").alias("Schedule"), pl.col("pairs").cast(pl.Utf8).alias("Pairs"),
+                        *[pl.col(p).map_elements(fnum, return_dtype=pl.Utf8).alias(h) for p, h in PARTS],
+                        pl.col("total_m").map_elements(fnum, return_dtype=pl.Utf8).alias("Total [m]"))
+    return Table("trajectory", "Trajectory decomposition over common-success pairs (mean metres per episode; "
+                 "— = route not used by the schedule).", frame, disp)
+
+
+def all_tables(df: pl.DataFrame, *, seed: int = DEFAULT_SEED) -> list[Table]:
+    """Every table of the analysis, in report order."""
+    out = [table1(df)]
+    out += [table2(df, prov, seed=seed) for prov in provenances_of(df)]
+    if df.filter(pl.col("provenance") == "scripted").height:
+        out.append(table3(df))
+    out += [discordance(df), failure_taxonomy(df), trajectory(df)]
+    return out
