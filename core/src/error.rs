@@ -1,8 +1,9 @@
 //! The one typed error of the core. Every variant says what was expected, what was found, and where.
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One broken rule: a stable id (e.g. `capability.skill`) and a readable message.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Violation {
     pub rule: String,
     pub message: String,

@@ -1,1 +1,296 @@
-//! (placeholder; owned by its issue)
+//! Run-record types of paper §4.4 (one JSON line per episode in `runs/NAME/records.jsonl`),
+//! exactly the layout of docs/ARCHITECTURE.md "Run record", schema version [`SCHEMA_VERSION`].
+//!
+//! [`check_record`] parses a record strictly (every field required — nullable fields must be
+//! written as `null`, no unknown fields, no non-finite numbers, the right schema version) and
+//! returns its canonical JSON. Free-form sections (`perturbation`, `config.*`) stay JSON objects.
+use serde::{Deserialize, Deserializer, Serialize};
+use serde_json::{Map, Value};
+
+use crate::error::{Error, Result, Violation};
+use crate::plan::{parse_json_document, Plan, Schedule};
+
+/// The record layout this code writes and reads.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// A nullable field that must still be present (serde would otherwise default a missing
+/// `Option` to `None`).
+fn nullable<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> std::result::Result<Option<T>, D::Error> {
+    Option::<T>::deserialize(d)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Provenance {
+    Scripted,
+    Online,
+}
+
+/// Runtime state of an action (paper Eq. action_state).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionState {
+    Pending,
+    Running,
+    Succeeded,
+    Failed,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AttemptOutcome {
+    Accepted,
+    Rejected,
+    Truncated,
+    Error,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValidationResult {
+    pub accepted: bool,
+    pub errors: Vec<Violation>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanSection {
+    #[serde(deserialize_with = "nullable")]
+    pub raw: Option<String>,
+    #[serde(deserialize_with = "nullable")]
+    pub normalized: Option<Plan>,
+    pub validation: ValidationResult,
+    /// Nominal levels of the compiled plan; `null` (or `[]`) when the plan was rejected.
+    #[serde(deserialize_with = "nullable")]
+    pub levels: Option<Vec<Vec<String>>>,
+    /// Online plans: whether the normalized plan equals the scripted one; `null` for scripted.
+    #[serde(deserialize_with = "nullable")]
+    pub agreement_with_scripted: Option<bool>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LlmAttempt {
+    #[serde(deserialize_with = "nullable")]
+    pub raw_response: Option<String>,
+    pub latency_s: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub prompt_tokens: Option<u64>,
+    #[serde(deserialize_with = "nullable")]
+    pub completion_tokens: Option<u64>,
+    #[serde(deserialize_with = "nullable")]
+    pub finish_reason: Option<String>,
+    pub outcome: AttemptOutcome,
+    pub errors: Vec<Violation>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LlmSection {
+    pub model: String,
+    pub endpoint: String,
+    pub client: String,
+    pub prompt: String,
+    pub prompt_sha256: String,
+    pub template_id: String,
+    pub attempts: Vec<LlmAttempt>,
+    pub fallback: bool,
+    pub replay: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigSection {
+    pub gates: Map<String, Value>,
+    pub controller: Map<String, Value>,
+    pub sim: Map<String, Value>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionRecord {
+    pub id: String,
+    pub step: u32,
+    pub robot: String,
+    pub skill: String,
+    pub target: String,
+    pub state: ActionState,
+    #[serde(deserialize_with = "nullable")]
+    pub start_s: Option<f64>,
+    #[serde(deserialize_with = "nullable")]
+    pub end_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Terminal {
+    pub b_visit: bool,
+    pub b_pickup: bool,
+    pub b_grasp: bool,
+    pub b_lift: bool,
+    pub b_retain: bool,
+    pub b_delivery: bool,
+}
+
+/// Lift and hold measurements; a measurement not reached in the episode is `null`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LiftMeasurements {
+    #[serde(deserialize_with = "nullable")]
+    pub peak_rise_m: Option<f64>,
+    #[serde(deserialize_with = "nullable")]
+    pub retained_rise_m: Option<f64>,
+    #[serde(deserialize_with = "nullable")]
+    pub contact_fraction: Option<f64>,
+    #[serde(deserialize_with = "nullable")]
+    pub final_contact: Option<bool>,
+    #[serde(deserialize_with = "nullable")]
+    pub min_separation_m: Option<f64>,
+    #[serde(deserialize_with = "nullable")]
+    pub max_tilt_deg: Option<f64>,
+    #[serde(deserialize_with = "nullable")]
+    pub max_grasp_ref_distance_m: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathsM {
+    /// `null` when the guider is parked (sequential schedule).
+    #[serde(deserialize_with = "nullable")]
+    pub guider: Option<f64>,
+    pub fetcher: f64,
+    pub total: f64,
+}
+
+/// Length of each route segment driven; `null` for a route not used in the episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentsM {
+    #[serde(rename = "fetcher.start_final", deserialize_with = "nullable")]
+    pub fetcher_start_final: Option<f64>,
+    #[serde(rename = "fetcher.final_pickup", deserialize_with = "nullable")]
+    pub fetcher_final_pickup: Option<f64>,
+    #[serde(rename = "fetcher.start_pickup", deserialize_with = "nullable")]
+    pub fetcher_start_pickup: Option<f64>,
+    #[serde(rename = "fetcher.pickup_final", deserialize_with = "nullable")]
+    pub fetcher_pickup_final: Option<f64>,
+    #[serde(rename = "guider.start_final", deserialize_with = "nullable")]
+    pub guider_start_final: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timings {
+    pub wall_s: f64,
+    pub plan_s: f64,
+}
+
+/// One episode's run record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunRecord {
+    pub schema_version: u32,
+    pub episode_id: String,
+    pub scene: String,
+    pub seed: u64,
+    pub provenance: Provenance,
+    pub schedule: Schedule,
+    pub backend: String,
+    pub plan: PlanSection,
+    #[serde(deserialize_with = "nullable")]
+    pub llm: Option<LlmSection>,
+    pub perturbation: Map<String, Value>,
+    pub config: ConfigSection,
+    pub actions: Vec<ActionRecord>,
+    pub terminal: Terminal,
+    pub success: bool,
+    #[serde(deserialize_with = "nullable")]
+    pub first_failed_gate: Option<String>,
+    pub failed_checks: Vec<String>,
+    #[serde(deserialize_with = "nullable")]
+    pub makespan_s: Option<f64>,
+    pub sim_time_s: f64,
+    #[serde(deserialize_with = "nullable")]
+    pub lift: Option<LiftMeasurements>,
+    pub paths_m: PathsM,
+    pub segments_m: SegmentsM,
+    pub timings: Timings,
+    pub code_version: String,
+}
+
+fn rec(msg: String) -> Error {
+    Error::Record(msg)
+}
+
+/// Episode id of an episode key: `"{scene}-s{seed:02d}-{provenance}-{schedule}"`.
+pub fn episode_id(scene: &str, seed: u64, provenance: Provenance, schedule: Schedule) -> String {
+    let p = match provenance {
+        Provenance::Scripted => "scripted",
+        Provenance::Online => "online",
+    };
+    format!("{scene}-s{seed:02}-{p}-{schedule}")
+}
+
+impl RunRecord {
+    /// Checks beyond the types: schema version, episode id, finite numbers.
+    pub fn check(&self) -> Result<()> {
+        if self.schema_version != SCHEMA_VERSION {
+            return Err(rec(format!(
+                "schema_version: expected {SCHEMA_VERSION}, found {} (records of another layout need a migration)",
+                self.schema_version
+            )));
+        }
+        let want = episode_id(&self.scene, self.seed, self.provenance, self.schedule);
+        if self.episode_id != want {
+            return Err(rec(format!("episode_id: expected {want:?} from (scene, seed, provenance, schedule), found {:?}", self.episode_id)));
+        }
+        Ok(())
+    }
+}
+
+/// Path of the first non-finite number in a value (serde_json cannot hold one, but a number
+/// beyond f64 range in the text is caught by the JSON layer as `schema.range`).
+fn first_non_finite(v: &Value, path: &str) -> Option<String> {
+    match v {
+        Value::Number(n) => n.as_f64().filter(|f| !f.is_finite()).map(|_| path.to_owned()),
+        Value::Array(a) => a.iter().enumerate().find_map(|(i, x)| first_non_finite(x, &format!("{path}[{i}]"))),
+        Value::Object(o) => o.iter().find_map(|(k, x)| first_non_finite(x, &format!("{path}.{k}"))),
+        _ => None,
+    }
+}
+
+/// Parse a record strictly and return it; see the module docs for what is rejected.
+pub fn parse_record(json: &str) -> Result<RunRecord> {
+    let doc = parse_json_document(json.trim()).map_err(|e| {
+        let v: Vec<Violation> = e.violations();
+        rec(format!(
+            "not one JSON document ({}): {}",
+            v.first().map(|x| x.rule.as_str()).unwrap_or("?"),
+            v.first().map(|x| x.message.as_str()).unwrap_or("")
+        ))
+    })?;
+    if let Some(k) = doc.duplicate_keys.first() {
+        return Err(rec(format!("field {k:?} appears more than once in one object")));
+    }
+    if let Some(p) = first_non_finite(&doc.value, "$") {
+        return Err(rec(format!("{p}: non-finite number")));
+    }
+    if let Some(v) = doc.value.get("schema_version") {
+        if v.as_u64() != Some(SCHEMA_VERSION as u64) {
+            return Err(rec(format!("schema_version: expected {SCHEMA_VERSION}, found {v}")));
+        }
+    }
+    let r: RunRecord = serde_json::from_value(doc.value).map_err(|e| rec(format!("record does not match schema {SCHEMA_VERSION}: {e}")))?;
+    r.check()?;
+    Ok(r)
+}
+
+/// Canonical JSON of a record (fields in declaration order, free-form maps sorted).
+pub fn to_canonical_json(r: &RunRecord) -> Result<String> {
+    serde_json::to_string(r).map_err(|e| rec(format!("cannot serialize record: {e}")))
+}
+
+/// `check_record(record_json)` of the Python API.
+pub fn check_record(json: &str) -> Result<String> {
+    to_canonical_json(&parse_record(json)?)
+}
