@@ -5,7 +5,7 @@
 //! 1. **JSON layer** ([`parse_json_document`]): one complete RFC 8259 document, strictly
 //!    (serde_json), nesting at most [`MAX_DEPTH`] levels, UTF-8 only (`parse.*`, `schema.range`).
 //! 2. **Extraction** ([`extract_object`]): raw model text may wrap the object in prose and
-//!    ``` fences — tolerated and recorded as notes; zero, several or unterminated objects are errors.
+//!    code fences — tolerated and recorded as notes; zero, several or unterminated objects are errors.
 //! 3. **Schema** ([`plan_from_value`]): exactly the keys of the plan format with the right types
 //!    (`schema.*`). Steps must be integer literals in 1..=u32::MAX: `1.0` is rejected as
 //!    `schema.type` because the step is an index and the plan format writes integers.

@@ -322,3 +322,32 @@ pub fn validate_plan_json(text: &str, scene: &str, schedule: &str) -> Result<Str
     let out = check_text(text, reg, schedule.parse()?);
     Ok(serde_json::to_string(&out).expect("an Outcome always serializes"))
 }
+
+/// Invariants checked on arbitrary input by the fuzz target (`core/fuzz`) and the stable
+/// randomized test (`core/tests/plan_fuzz_smoke.rs`). Panics on a broken invariant.
+pub fn fuzz_check_one(data: &[u8]) {
+    let _ = crate::plan::parse_json_bytes(data);
+    for scene in crate::registry::SCENES {
+        let reg = Registry::get(scene).expect("embedded registries load");
+        for schedule in Schedule::ALL {
+            let out = check_bytes(data, reg, schedule);
+            assert_eq!(out.accepted, out.errors.is_empty(), "accepted iff no errors: {out:?}");
+            if out.accepted {
+                let plan = out.plan.as_ref().expect("an accepted outcome has a plan");
+                let levels = out.levels.as_ref().expect("an accepted outcome has levels");
+                assert_eq!(
+                    levels.iter().map(Vec::len).collect::<Vec<_>>(),
+                    crate::compile::nominal_level_sizes(schedule),
+                    "levels of an accepted plan"
+                );
+                // Normalization is idempotent: the normalized plan is accepted as it stands.
+                let again = check_text(&plan.to_json(), reg, schedule);
+                assert!(again.accepted && again.plan.as_ref() == Some(plan), "re-validation: {again:?}");
+                crate::compile::compile_plan_json(&plan.to_json(), schedule.as_str()).expect("accepted plans compile");
+            }
+            for e in &out.errors {
+                assert!(!e.rule.is_empty() && !e.message.is_empty(), "every error has a rule and a message");
+            }
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! Run records: strict schema, canonical JSON, rejection of bad records.
+use guidefetch_core::record::{check_record, parse_record, SCHEMA_VERSION};
+use serde_json::{json, Value};
+
+fn example() -> Value {
+    let plan = json!({"actions": [
+        {"step": 1, "robot": "guider", "skill": "navigate", "target": "sofa_seat", "params": {}},
+        {"step": 1, "robot": "fetcher", "skill": "move", "target": "kitchen_counter", "params": {}},
+        {"step": 2, "robot": "fetcher", "skill": "grasp", "target": "handled_cup", "params": {}},
+        {"step": 3, "robot": "fetcher", "skill": "carry", "target": "handled_cup", "params": {"destination": "sofa_seat"}}]});
+    json!({"schema_version": 1, "episode_id": "home-s03-online-parallel", "scene": "home", "seed": 3,
+        "provenance": "online", "schedule": "parallel", "backend": "cpu",
+        "plan": {"raw": "{...}", "normalized": plan, "validation": {"accepted": true, "errors": []},
+                 "levels": [["a1-guider-navigate", "a2-fetcher-move"], ["a3-fetcher-grasp"], ["a4-fetcher-carry"]],
+                 "agreement_with_scripted": true},
+        "llm": {"model": "frob/qwen3.5-instruct:4b", "endpoint": "http://127.0.0.1:11434/v1", "client": "openai",
+                "prompt": "p", "prompt_sha256": "ab", "template_id": "par-1",
+                "attempts": [{"raw_response": "{}", "latency_s": 2.5, "prompt_tokens": 600, "completion_tokens": 150,
+                              "finish_reason": "stop", "outcome": "accepted", "errors": []}],
+                "fallback": false, "replay": false},
+        "perturbation": {"object_dx_m": 0.001}, "config": {"gates": {"lift_min_m": 0.03}, "controller": {}, "sim": {"dt_s": 0.005}},
+        "actions": [{"id": "a1-guider-navigate", "step": 1, "robot": "guider", "skill": "navigate", "target": "sofa_seat",
+                     "state": "succeeded", "start_s": 0.0, "end_s": 40.5}],
+        "terminal": {"b_visit": true, "b_pickup": true, "b_grasp": true, "b_lift": true, "b_retain": true, "b_delivery": true},
+        "success": true, "first_failed_gate": null, "failed_checks": [], "makespan_s": 69.0, "sim_time_s": 69.0,
+        "lift": {"peak_rise_m": 0.068, "retained_rise_m": 0.06, "contact_fraction": 1.0, "final_contact": true,
+                 "min_separation_m": 0.04, "max_tilt_deg": 5.0, "max_grasp_ref_distance_m": 0.05},
+        "paths_m": {"guider": 9.0, "fetcher": 16.0, "total": 25.0},
+        "segments_m": {"fetcher.start_final": null, "fetcher.final_pickup": null, "fetcher.start_pickup": 8.4,
+                       "fetcher.pickup_final": 7.55, "guider.start_final": 9.0},
+        "timings": {"wall_s": 30.0, "plan_s": 2.5}, "code_version": "abc123"})
+}
+
+fn err(v: &Value) -> String {
+    check_record(&v.to_string()).unwrap_err().to_string()
+}
+
+#[test]
+fn example_round_trips_canonically() {
+    let text = check_record(&example().to_string()).unwrap();
+    assert_eq!(check_record(&text).unwrap(), text, "canonical form is a fixed point");
+    let back: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, example());
+    assert_eq!(parse_record(&text).unwrap().schema_version, SCHEMA_VERSION);
+}
+
+#[test]
+fn wrong_schema_version() {
+    let mut v = example();
+    v["schema_version"] = json!(2);
+    assert!(err(&v).contains("schema_version"), "{}", err(&v));
+}
+
+#[test]
+fn missing_required_and_nullable_fields() {
+    for k in ["scene", "terminal", "makespan_s", "llm", "code_version"] {
+        let mut v = example();
+        v.as_object_mut().unwrap().remove(k);
+        assert!(err(&v).contains(k), "{k}: {}", err(&v));
+    }
+    let mut v = example();
+    v["plan"].as_object_mut().unwrap().remove("agreement_with_scripted");
+    assert!(err(&v).contains("agreement_with_scripted"));
+}
+
+#[test]
+fn null_where_allowed() {
+    let mut v = example();
+    v["llm"] = Value::Null;
+    v["lift"] = Value::Null;
+    v["makespan_s"] = Value::Null;
+    v["success"] = json!(false);
+    v["plan"]["levels"] = Value::Null;
+    v["episode_id"] = json!("home-s03-online-parallel");
+    assert!(check_record(&v.to_string()).is_ok());
+}
+
+#[test]
+fn non_finite_and_huge_numbers_rejected() {
+    let t = example().to_string().replace("\"sim_time_s\":69.0", "\"sim_time_s\":NaN");
+    assert!(check_record(&t).is_err());
+    let t = example().to_string().replace("\"sim_time_s\":69.0", "\"sim_time_s\":1e999");
+    assert!(check_record(&t).unwrap_err().to_string().contains("schema.range"));
+    let t = example().to_string().replace("\"sim_time_s\":69.0", "\"sim_time_s\":Infinity");
+    assert!(check_record(&t).is_err());
+}
+
+#[test]
+fn unknown_fields_and_bad_enums_rejected() {
+    let mut v = example();
+    v["extra"] = json!(1);
+    assert!(err(&v).contains("extra"));
+    let mut v = example();
+    v["actions"][0]["state"] = json!("completed");
+    assert!(err(&v).contains("completed"));
+    let mut v = example();
+    v["provenance"] = json!("replayed");
+    assert!(check_record(&v.to_string()).is_err());
+}
+
+#[test]
+fn episode_id_must_match_key() {
+    let mut v = example();
+    v["seed"] = json!(4);
+    assert!(err(&v).contains("home-s04-online-parallel"));
+}
