@@ -40,8 +40,8 @@ def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[flo
     """Wilson score interval of a binomial proportion ``k / n`` (closed form).
 
     ``lo, hi = (p + z²/2n ∓ z·sqrt(p(1−p)/n + z²/4n²)) / (1 + z²/n)`` with ``p = k/n`` and
-    ``z`` the two-sided normal quantile; bounds are clipped to [0, 1] (only rounding moves
-    them outside). ``n == 0`` returns ``(0.0, 1.0)``.
+    ``z`` the two-sided normal quantile; ``k == 0`` gives lo = 0 and ``k == n`` hi = 1 exactly
+    (their exact-arithmetic values). ``n == 0`` returns ``(0.0, 1.0)``.
     """
     if isinstance(k, bool) or isinstance(n, bool) or int(k) != k or int(n) != n:
         raise ValueError(f"wilson_interval needs integer counts, found k={k!r}, n={n!r}")
@@ -56,7 +56,10 @@ def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[flo
     denom = 1.0 + z2 / n
     center = (p + z2 / (2.0 * n)) / denom
     half = z * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / denom
-    return max(0.0, center - half), min(1.0, center + half)
+    # k = 0 and k = n give exactly 0 and 1 in exact arithmetic; rounding would leave ~1e-17
+    lo = 0.0 if k == 0 else max(0.0, center - half)
+    hi = 1.0 if k == n else min(1.0, center + half)
+    return lo, hi
 
 
 def percentile_linear(values: np.ndarray, q: float) -> float:
@@ -192,9 +195,12 @@ def sign_flip_test(d, *, n_draws: int = SIGNFLIP_DRAWS, seed: int = DEFAULT_SEED
         raise ValueError(f"n_draws must be >= 1, found {n_draws}")
     rng = np.random.default_rng(seed)
     count = 0
+    total = float(d.sum())
+    nbytes = (n + 7) // 8
     chunk = max(1, min(n_draws, 2_000_000 // n))
     for start in range(0, n_draws, chunk):
         m = min(chunk, n_draws - start)
-        signs = 1.0 - 2.0 * rng.integers(0, 2, (m, n))
-        count += int(np.count_nonzero(np.abs(signs @ d) >= floor))
+        # uniform random bits, one per observation: bit 1 flips d_i, so Σ s·d = Σ d − 2·(bits·d)
+        bits = np.unpackbits(rng.integers(0, 256, (m, nbytes), dtype=np.uint8), axis=1)[:, :n]
+        count += int(np.count_nonzero(np.abs(total - 2.0 * (bits @ d)) >= floor))
     return SignFlipResult(n, stat, (count + 1) / (n_draws + 1), False, n_draws, seed)
