@@ -1,0 +1,212 @@
+"""Vectorized controllers of the CPU backend (numpy over a leading ``nworld`` axis).
+
+Paper §4.3, one class per controller:
+
+- :class:`RouteTransport` — the route shield: kinematic root transport along the registered route
+  at a fixed speed (collision response for the transported root is off in the mission models).
+- :class:`ScriptedGait` — leg joint targets: a trot whose phase advances with distance travelled,
+  a standing pose otherwise. This is the gait *slot*: a trained policy replaces it through
+  :func:`gait_from_config` without touching the runner.
+- :class:`ArmSequencer` — joint-space arm staging, IK-derived approach / grasp / lift poses,
+  gripper closing, the hold, and the carry pose, all driven by the executor's mode codes.
+
+Nothing here loops over worlds; per-world data are arrays shaped ``(nworld, ...)``.
+The warp backend implements the same controllers as kernels (``sim/backend_warp.py``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from guidefetch.sim import constants as C
+
+# Executor mode codes (docs/ARCHITECTURE.md; mirrored from guidefetch._core.MODES at import time)
+IDLE, NAVIGATE, MOVE, STAGE, APPROACH, CLOSE, LIFT, HOLD, CARRY, PARKED, DONE = range(11)
+MOVING_MODES = (NAVIGATE, MOVE, CARRY)
+ROUTE_NAMES = C.ROUTE_NAMES
+NROUTE = len(ROUTE_NAMES)
+
+
+@dataclasses.dataclass
+class ControllerConfig:
+    """Controller constants (units in names); written into every run record."""
+
+    guider_speed_mps: float = 0.22
+    fetcher_speed_mps: float = 0.22
+    turn_blend_m: float = 0.25           # heading blends over this distance around a waypoint
+    gait_stride_m: float = 0.30          # distance per full gait cycle
+    gait_thigh_amp_rad: float = 0.25
+    gait_calf_amp_rad: float = 0.35
+    control_substeps: int = 4            # physics substeps per control tick (200 Hz / 4 = 50 Hz)
+    stabilization_s: float = 0.5         # settle before the mission clock starts
+    gripper_close_ramp_s: float = 0.5
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class RouteTable:
+    """Padded route polylines for every world: ``waypoints (nworld, NROUTE, W, 2)``.
+
+    ``cum_m (nworld, NROUTE, W)`` is the arc length at each waypoint, ``length_m (nworld, NROUTE)``
+    the route length (NaN where a world has no such route), ``count (nworld, NROUTE)`` waypoints.
+    """
+
+    def __init__(self, routes_per_world: list[dict[str, list]]):
+        nworld = len(routes_per_world)
+        wmax = max((len(r[n]) for r in routes_per_world for n in r if n in ROUTE_NAMES), default=2)
+        self.waypoints = np.zeros((nworld, NROUTE, wmax, 2))
+        self.cum_m = np.zeros((nworld, NROUTE, wmax))
+        self.count = np.zeros((nworld, NROUTE), dtype=np.int64)
+        self.length_m = np.full((nworld, NROUTE), np.nan)
+        for w, routes in enumerate(routes_per_world):
+            for r, name in enumerate(ROUTE_NAMES):
+                if name not in routes:
+                    continue
+                pts = np.asarray(routes[name], dtype=float)[:, :2]
+                k = len(pts)
+                seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+                cum = np.concatenate([[0.0], np.cumsum(seg)])
+                self.waypoints[w, r, :k] = pts
+                self.waypoints[w, r, k:] = pts[-1]          # pad with the end point
+                self.cum_m[w, r, :k] = cum
+                self.cum_m[w, r, k:] = cum[-1] + np.arange(1, wmax - k + 1) * 1e-9
+                self.count[w, r] = k
+                self.length_m[w, r] = cum[-1]
+
+    @property
+    def end_xy(self) -> np.ndarray:
+        """``(nworld, NROUTE, 2)`` final waypoint of every route (NaN where absent)."""
+        idx = np.maximum(self.count - 1, 0)
+        end = np.take_along_axis(self.waypoints, idx[..., None, None].repeat(2, -1), axis=2)[:, :, 0]
+        end[self.count == 0] = np.nan
+        return end
+
+    def sample(self, route: np.ndarray, s_m: np.ndarray, blend_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position ``(..., 2)`` and heading ``(...)`` at arc length ``s_m`` on ``route`` per world.
+
+        ``route`` is ``(nworld,)``; ``s_m`` is ``(nworld, k)``. Heading is the segment direction,
+        blended linearly over ``blend_m`` around each interior waypoint (no heading jumps).
+        """
+        nworld = route.shape[0]
+        w = np.arange(nworld)
+        wp = self.waypoints[w, route]                       # (nworld, W, 2)
+        cum = self.cum_m[w, route]                          # (nworld, W)
+        L = self.length_m[w, route]
+        s = np.clip(s_m, 0.0, L[:, None])
+        W = wp.shape[1]
+        # batched searchsorted: W (waypoints) is small, so a (nworld, k, W) comparison is cheap
+        seg = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, W - 2)
+        a = np.take_along_axis(wp, seg[..., None].repeat(2, -1), axis=1)
+        b = np.take_along_axis(wp, (seg + 1)[..., None].repeat(2, -1), axis=1)
+        c0 = np.take_along_axis(cum, seg, axis=1)
+        c1 = np.take_along_axis(cum, seg + 1, axis=1)
+        t = np.where(c1 > c0, (s - c0) / np.maximum(c1 - c0, 1e-12), 1.0)[..., None]
+        pos = a + t * (b - a)
+        d = b - a
+        yaw = np.arctan2(d[..., 1], d[..., 0])
+        # blend toward the next segment's heading near its start waypoint
+        nxt = np.clip(seg + 1, 0, W - 2)
+        b2 = np.take_along_axis(wp, (nxt + 1)[..., None].repeat(2, -1), axis=1)
+        d2 = b2 - b
+        has_next = (np.linalg.norm(d2, axis=-1) > 1e-9) & (nxt > seg)
+        yaw2 = np.arctan2(d2[..., 1], d2[..., 0])
+        to_end = c1 - s
+        u = np.clip(1.0 - to_end / max(blend_m, 1e-9), 0.0, 1.0) * 0.5
+        dyaw = np.angle(np.exp(1j * (yaw2 - yaw)))
+        yaw = np.where(has_next, yaw + u * dyaw, yaw)
+        return pos, yaw
+
+
+class RouteTransport:
+    """Kinematic root transport for one robot role across all worlds.
+
+    State per world: ``route`` (current route id, −1 none), ``s_m`` (arc length), ``xy``, ``yaw``,
+    ``offset_xy`` (the seeded start perturbation, carried along the route), ``travelled_m``.
+    """
+
+    def __init__(self, table: RouteTable, start_xy: np.ndarray, start_yaw: np.ndarray,
+                 offset_xy: np.ndarray, speed_mps: float, blend_m: float):
+        n = start_xy.shape[0]
+        self.table = table
+        self.route = np.full(n, -1, dtype=np.int64)
+        self.s_m = np.zeros(n)
+        self.offset_xy = np.asarray(offset_xy, float).copy()
+        self.xy = np.asarray(start_xy, float) + self.offset_xy
+        self.yaw = np.asarray(start_yaw, float).copy()
+        self.speed = float(speed_mps)
+        self.blend = float(blend_m)
+
+    def advance(self, mode: np.ndarray, route: np.ndarray, nsub: int, dt: float):
+        """Advance every substep of one tick; return ``xy (nworld,nsub,2)``, ``yaw (nworld,nsub)``,
+        ``progress (nworld,nsub)`` (fraction of the current route, 1.0 when complete or idle)."""
+        n = self.xy.shape[0]
+        moving = np.isin(mode, MOVING_MODES) & (route >= 0)
+        new = moving & (route != self.route)
+        self.s_m[new] = 0.0
+        self.route = np.where(moving, route, self.route)
+        xy = np.repeat(self.xy[:, None, :], nsub, axis=1)
+        yaw = np.repeat(self.yaw[:, None], nsub, axis=1)
+        progress = np.ones((n, nsub))
+        if moving.any():
+            idx = np.nonzero(moving)[0]
+            L = self.table.length_m[idx, self.route[idx]]
+            steps = np.arange(1, nsub + 1) * self.speed * dt
+            s = np.minimum(self.s_m[idx, None] + steps[None, :], L[:, None])
+            pos, hd = self.table.sample(self.route[idx], s, self.blend)
+            xy[idx] = pos + self.offset_xy[idx, None, :]
+            yaw[idx] = hd
+            progress[idx] = s / np.maximum(L[:, None], 1e-12)
+            self.s_m[idx] = s[:, -1]
+        self.xy = xy[:, -1].copy()
+        self.yaw = yaw[:, -1].copy()
+        return xy, yaw, progress
+
+
+def yaw_to_quat(yaw: np.ndarray) -> np.ndarray:
+    """Heading about +z → quaternion ``(w, x, y, z)``, shape ``yaw.shape + (4,)``."""
+    q = np.zeros(yaw.shape + (4,))
+    q[..., 0] = np.cos(yaw / 2)
+    q[..., 3] = np.sin(yaw / 2)
+    return q
+
+
+class ScriptedGait:
+    """Trot pattern for a 12-joint quadruped, joint order per leg (hip, thigh, calf), legs FR FL RR RL.
+
+    Phase advances with distance travelled (``stride_m`` per cycle) so the feet never slide faster
+    than the transported root; diagonal pairs (FR+RL, FL+RR) swing together.
+    """
+
+    LEG_PHASE = np.array([0.0, math.pi, math.pi, 0.0])  # FR, FL, RR, RL
+
+    def __init__(self, stand_q: np.ndarray, nworld: int, stride_m: float, thigh_amp: float, calf_amp: float):
+        self.stand = np.asarray(stand_q, float)           # (12,)
+        self.phase = np.zeros(nworld)
+        self.stride = stride_m
+        self.thigh_amp = thigh_amp
+        self.calf_amp = calf_amp
+
+    def targets(self, moving: np.ndarray, step_m: np.ndarray) -> np.ndarray:
+        """``(nworld, 12)`` joint targets for this tick; ``step_m`` is the distance moved this tick."""
+        self.phase = (self.phase + 2 * math.pi * step_m / self.stride) % (2 * math.pi)
+        ph = self.phase[:, None] + self.LEG_PHASE[None, :]      # (nworld, 4)
+        swing = np.maximum(np.sin(ph), 0.0)
+        q = np.broadcast_to(self.stand, (moving.shape[0], 12)).copy().reshape(-1, 4, 3)
+        m = moving[:, None].astype(float)
+        q[:, :, 1] += m * self.thigh_amp * np.sin(ph)
+        q[:, :, 2] -= m * self.calf_amp * swing
+        return q.reshape(-1, 12)
+
+
+def gait_from_config(kind: str, **kw):
+    """The gait slot: ``"scripted"`` now; ``"policy:<path>"`` loads a trained policy (train/)."""
+    if kind == "scripted":
+        return ScriptedGait(**kw)
+    if kind.startswith("policy:"):
+        from guidefetch.train.policy import PolicyGait  # optional; needs exported weights only
+
+        return PolicyGait(kind.split(":", 1)[1], **kw)
+    raise ValueError(f"gait: expected 'scripted' or 'policy:<path>'; found {kind!r}")
