@@ -1,0 +1,35 @@
+"""``guidefetch mutation-test [--json]``: the validator mutation test of paper §5.2 — two valid
+controls and 32 single-edit mutants (10 inventory, 8 structure, 8 target, 4 capability,
+2 identity). Exit 0 only if both controls are accepted and all 32 mutants are rejected.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+from guidefetch import _core
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("mutation-test", help="run the 32-mutant validator test",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--json", action="store_true", help="print controls, mutants and summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    report = json.loads(_core.mutation_test())
+    s = report["summary"]
+    ok = s["controls_accepted"] == len(report["controls"]) and s["rejected"] == s["mutants"]
+    if args.json:
+        print(json.dumps(report))
+    else:
+        for c in report["controls"]:
+            print(f"control {c['schedule']:<10} {'accepted' if c['accepted'] else 'REJECTED'}")
+        for m in report["mutants"]:
+            verdict = "rejected" if m["rejected"] else "ACCEPTED"
+            print(f"{m['id']:<26} {verdict}  {', '.join(m['rules']) or '-':<60} {m['edit']}")
+        cats = ", ".join(f"{k} {v['rejected']}/{v['total']}" for k, v in s["by_category"].items())
+        print(f"controls accepted {s['controls_accepted']}/{len(report['controls'])}; "
+              f"mutants rejected {s['rejected']}/{s['mutants']} ({cats})")
+    return 0 if ok else 1
