@@ -234,6 +234,8 @@ enum Failure {
 pub struct Transition {
     pub robot: &'static str,
     pub mode: &'static str,
+    /// Route name for NAVIGATE/MOVE/CARRY, null otherwise.
+    pub route: Option<&'static str>,
     pub time_s: f64,
 }
 
@@ -919,7 +921,8 @@ impl Executor {
         self.rb_mode_start_s[rb] = t;
         self.rb_epoch[rb] = self.rb_epoch[rb].wrapping_add(1);
         self.rb_phase_frames[rb] = 0;
-        self.w_transitions[w].push(Transition { robot: ROBOTS[r], mode: mode.name(), time_s: t });
+        let route_name = usize::try_from(route).ok().map(|i| ROUTES[i]);
+        self.w_transitions[w].push(Transition { robot: ROBOTS[r], mode: mode.name(), route: route_name, time_s: t });
     }
 
     fn succeed(&mut self, w: usize, r: usize, t: f64) {
@@ -1096,7 +1099,6 @@ impl Executor {
                 min_separation_m: if done { finite(h.min_separation_m) } else { None },
                 max_tilt_deg: if done { finite(h.max_tilt_deg) } else { None },
                 max_grasp_ref_distance_m: if done { finite(h.max_grasp_ref_distance_m) } else { None },
-                hold_frames: h.frames,
             }
         });
         let g = w * NROBOT;
@@ -1116,6 +1118,7 @@ impl Executor {
             sim_time_s: self.w_time_s[w],
             active: self.w_active[w],
             lift,
+            hold_frames: self.w_hold[w].frames,
             paths_m: Paths { guider, fetcher, total: fetcher + guider.unwrap_or(0.0) },
             segments_m: Segments {
                 guider_start_final: seg(0),
@@ -1187,7 +1190,6 @@ pub struct LiftResult {
     pub min_separation_m: Option<f64>,
     pub max_tilt_deg: Option<f64>,
     pub max_grasp_ref_distance_m: Option<f64>,
-    pub hold_frames: u32,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -1229,7 +1231,10 @@ pub struct WorldResult {
     pub sim_time_s: f64,
     /// Still running (results read before `done()`).
     pub active: bool,
+    /// Lift measurements, field for field the run record's `lift`.
     pub lift: Option<LiftResult>,
+    /// Physics frames evaluated in the hold window (`round(hold_s / dt_s)` once it completed).
+    pub hold_frames: u32,
     pub paths_m: Paths,
     pub segments_m: Segments,
     pub mode_transitions: Vec<Transition>,
