@@ -1,0 +1,40 @@
+# --- plan core: registry, plan, validate, mutate, compile, record (bindings/src/{registry,plan,validate,mutate,compile,record}.rs)
+# JSON crosses the boundary as str. Errors: guidefetch.errors (PlanParseError, PlanValidationError,
+# RegistryError, ConfigError, RecordError), each with .violations = [{"rule", "message"}].
+
+RECORD_SCHEMA_VERSION: int
+"""Run-record schema version this build reads and writes."""
+
+def registry_json(scene: str) -> str:
+    """Full registry of a scene (robots, stations, objects, skills, geometry). Raises RegistryError."""
+
+def scenes() -> list[str]:
+    """Scene names in canonical order: home, supermarket, hospital."""
+
+def scripted_plan_json(scene: str, schedule: str) -> str:
+    """The scripted reference plan (plan format). Raises RegistryError / ConfigError."""
+
+def parse_plan(text: str, scene: str) -> str:
+    """Raw model text -> {"plan": <normalized plan>, "notes": [str]}. Raises PlanParseError."""
+
+def parse_plan_bytes(data: bytes, scene: str) -> str:
+    """parse_plan over raw bytes; invalid UTF-8 raises PlanParseError (parse.encoding)."""
+
+def parse_json_document(data: bytes) -> str:
+    """Strict JSON layer alone: one RFC 8259 document (depth <= 128), re-serialized. Raises PlanParseError."""
+
+def validate_plan(text: str, scene: str, schedule: str) -> str:
+    """{"accepted", "plan", "errors", "notes", "levels"}; never raises for a bad plan."""
+
+def validate_plan_bytes(data: bytes, scene: str, schedule: str) -> str:
+    """validate_plan over raw bytes (invalid UTF-8 -> rejected with parse.encoding)."""
+
+def compile_plan(normalized_plan_json: str, schedule: str) -> str:
+    """{"actions": [{"id", "step", "robot", "skill", "target", "params", "deps"}], "levels": [[id]]}.
+    Raises PlanParseError (malformed plan) or PlanValidationError (wrong level shape)."""
+
+def mutation_test() -> str:
+    """{"controls": [...], "mutants": [{"id", "category", "schedule", "edit", "rejected", "rules"}], "summary": {...}}."""
+
+def check_record(record_json: str) -> str:
+    """Validate a run record (schema_version 1) and return its canonical JSON. Raises RecordError."""
