@@ -46,7 +46,7 @@ class ClientConfig:
     use_schema: bool = True
     # embedded model only
     embedded_n_threads: int = 2
-    embedded_n_ctx: int = 2048
+    embedded_n_ctx: int = 4096
 
     def __post_init__(self):
         if self.api not in APIS:

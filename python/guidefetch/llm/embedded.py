@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.util
 import json
+import os
 import threading
 import time
 from pathlib import Path
@@ -48,6 +49,10 @@ def find_gguf() -> Path:
 
 
 def _llama_cpp():
+    # llama.cpp's OpenMP workers spin-wait by default; on a shared 2-core machine a descheduled
+    # spinner stalls the other thread (measured: 36 s vs 7.7 s for one short completion). Must be
+    # set before the OpenMP runtime loads; an explicit user setting wins.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     try:
         import llama_cpp
     except ImportError as e:
@@ -82,11 +87,11 @@ class EmbeddedChatClient:
     def _grammar(self, schema: dict):
         key = json.dumps(schema, sort_keys=True)
         if key not in _grammars:
-            _grammars[key] = _llama_cpp().LlamaGrammar.from_json_schema(key, verbose=False)
+            # unsorted: the grammar emits properties in schema order (step, robot, skill, target, params)
+            _grammars[key] = _llama_cpp().LlamaGrammar.from_json_schema(json.dumps(schema), verbose=False)
         return _grammars[key]
 
     def chat(self, messages: list[dict], schema: dict | None, max_tokens: int, deadline: Deadline) -> ChatResult:
-        llama_cpp = _llama_cpp()
         started = time.monotonic()
         with _lock:
             if deadline.expired():
@@ -95,19 +100,13 @@ class EmbeddedChatClient:
                                         "per plan passed while waiting for the embedded model"}],
                                       time.monotonic() - started)
             grammar = self._grammar(schema) if schema is not None else None
-            # llama.cpp cannot be interrupted from outside; stop generating once the deadline passes
-            stop_on_deadline = llama_cpp.StoppingCriteriaList([lambda _ids, _logits: deadline.expired()])
+            # create_chat_completion cannot be interrupted; max_tokens bounds one generation and the
+            # deadline is checked before each attempt (a finished generation is kept, never dropped)
             out = self.llama.create_chat_completion(
                 messages=list(messages), temperature=self.config.temperature, top_k=1,
                 seed=self.config.sampling_seed, max_tokens=max_tokens, grammar=grammar,
-                stopping_criteria=stop_on_deadline,
             )
         latency = time.monotonic() - started
-        if deadline.expired():
-            raise LLMRequestError("embedded model hit the deadline", [{
-                "rule": "llm.deadline",
-                "message": f"embedded generation stopped at the deadline of {deadline.seconds:.1f} s per plan"}],
-                latency)
         choice = out["choices"][0]
         usage = out.get("usage") or {}
         return ChatResult(text=choice["message"].get("content") or "", finish_reason=choice.get("finish_reason"),

@@ -7,11 +7,14 @@ No fallback, no replay: every call makes new requests; nothing is cached or subs
    - ``accepted``  — ``_core.validate_plan`` accepts the text (same parser/validator as scripted plans);
    - ``rejected``  — parse or validation errors; stored with the messages, then re-asked with the
      answer and those messages appended to the conversation;
-   - ``truncated`` — finish_reason ``length`` (cut off by the token budget). Never re-asked with the
+   - ``truncated`` — finish_reason ``length`` (cut off by the token limit). Never re-asked with the
      same budget: the next attempt repeats the same conversation with twice the budget (capped at
-     ``max_tokens_limit``); when the budget is already at the cap, instantiation stops;
+     ``max_tokens_limit``); instantiation stops when the budget is already at the cap, or when the
+     cut came before the budget was used up (the context window is full, more budget cannot help);
    - ``error``     — the request failed after the client's bounded transport retries (connection,
      timeout, deadline, HTTP status, malformed body). Terminal: retrying is the client's job.
+   A re-ask appends the rejected answer and a user turn listing its validation messages to the
+   conversation, so attempt k sees every earlier answer and verdict.
 3. stop at the first accepted attempt or after ``max_attempts`` attempts. Without an accepted attempt
    the outcome is plan-invalid: ``first_failed_gate`` ``plan.invalid``; the runner still counts the
    episode in every denominator and never simulates it.
@@ -140,13 +143,16 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
             break
         last_raw = res.text
         if res.finish_reason == "length":
+            # below the completion budget means the context window filled up: more budget won't help
+            by_context = res.completion_tokens is not None and res.completion_tokens < max_tokens
+            limit = "the model's context window" if by_context else f"the budget of {max_tokens} completion tokens"
             cut = {"rule": "llm.truncated",
-                   "message": f"output cut off by the token limit of {max_tokens} completion tokens "
-                              f"(finish_reason 'length', {res.completion_tokens} tokens)"}
+                   "message": f"output cut off by {limit} (finish_reason 'length' after "
+                              f"{res.completion_tokens} completion tokens, {res.prompt_tokens} prompt tokens)"}
             attempts.append(_attempt(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
                                      res.finish_reason, "truncated", res.errors + [cut]))
             last_errors = [cut]
-            if max_tokens >= config.max_tokens_limit:
+            if by_context or max_tokens >= config.max_tokens_limit:
                 break  # the same budget would cut it off again
             max_tokens = min(2 * max_tokens, config.max_tokens_limit)
             continue
@@ -158,6 +164,8 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
             verdict = v
             break
         last_errors = v["errors"]
+        # re-ask: the whole conversation so far, the rejected answer, its validation messages (with
+        # deterministic decoding, dropping earlier exchanges would just reproduce the same answer)
         messages += [{"role": "assistant", "content": res.text},
                      {"role": "user", "content": reask_message(v["errors"])}]
 
