@@ -75,7 +75,11 @@ ARM_KV_NMS_PER_RAD = (6.0, 8.0, 6.0, 2.0, 1.5, 1.5)
 ARM_ARMATURE_KGM2 = 0.02
 ARM_JOINT_NAMES = ("arm_yaw", "arm_shoulder", "arm_elbow", "arm_wrist_pitch", "arm_wrist_roll",
                    "arm_wrist_yaw")
-ARM_JOINT_RANGE_RAD = ((-2.6, 2.6), (0.0, 2.9), (-2.8, 0.0), (-1.5, 1.5), (-1.3, 1.3), (-2.7, 2.7))
+ARM_JOINT_RANGE_RAD = ((-2.6, 2.6), (-1.0, 2.6), (-0.3, 2.9), (-1.8, 1.8), (-1.3, 1.3), (-2.7, 2.7))
+# joint-space poses (yaw, shoulder, elbow, wrist pitch, wrist roll, wrist yaw); q = 0 is the arm upright
+ARM_STOW_Q_RAD = (0.0, -0.4, 2.6, -0.63, 0.0, 0.0)      # folded over the trunk, gripper level
+ARM_STAGE_Q_RAD = (0.0, 0.1, 1.9, -0.43, 0.0, 0.0)      # forward, gripper level, above the handle
+ARM_GRAVCOMP = 1.0                                       # Z1-style gravity compensation (body gravcomp)
 
 # --- gripper (parallel, two slide joints, each with a force-limited position servo) --------------
 GRIPPER_OPEN_M = 0.030            # per-finger opening: pad faces 60 mm apart when open

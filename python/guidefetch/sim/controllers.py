@@ -41,7 +41,6 @@ class ControllerConfig:
     gait_calf_amp_rad: float = 0.35
     control_substeps: int = 4            # physics substeps per control tick (200 Hz / 4 = 50 Hz)
     stabilization_s: float = 0.5         # settle before the mission clock starts
-    gripper_close_ramp_s: float = 0.5
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -98,7 +97,8 @@ class RouteTable:
         s = np.clip(s_m, 0.0, L[:, None])
         W = wp.shape[1]
         # batched searchsorted: W (waypoints) is small, so a (nworld, k, W) comparison is cheap
-        seg = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, W - 2)
+        last_seg = np.maximum(self.count[w, route] - 2, 0)[:, None]   # padded tail has zero length
+        seg = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, last_seg)
         a = np.take_along_axis(wp, seg[..., None].repeat(2, -1), axis=1)
         b = np.take_along_axis(wp, (seg + 1)[..., None].repeat(2, -1), axis=1)
         c0 = np.take_along_axis(cum, seg, axis=1)
@@ -108,7 +108,7 @@ class RouteTable:
         d = b - a
         yaw = np.arctan2(d[..., 1], d[..., 0])
         # blend toward the next segment's heading near its start waypoint
-        nxt = np.clip(seg + 1, 0, W - 2)
+        nxt = np.minimum(seg + 1, last_seg)
         b2 = np.take_along_axis(wp, (nxt + 1)[..., None].repeat(2, -1), axis=1)
         d2 = b2 - b
         has_next = (np.linalg.norm(d2, axis=-1) > 1e-9) & (nxt > seg)

@@ -41,9 +41,9 @@ def _header(name: str, extent: float) -> str:
   <size memory="64M"/>
   <statistic extent="{extent:.3g}" center="0 0 0.5"/>
   <visual><global offwidth="1920" offheight="1440"/><quality shadowsize="4096"/>
-    <headlight ambient="0.5 0.5 0.5" diffuse="0.5 0.5 0.5"/></visual>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.25 0.25 0.25" specular="0 0 0"/></visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.92 0.92 0.9" rgb2="0.86 0.86 0.84" width="256" height="256"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.96 0.95 0.92" rgb2="0.90 0.89 0.86" width="256" height="256"/>
     <material name="floor" texture="grid" texrepeat="1 1" texuniform="true"/>
   </asset>"""
 
@@ -58,13 +58,13 @@ def _scene_worldbody(geom: dict) -> str:
     cx, cy = (bx[0] + bx[1]) / 2, (by[0] + by[1]) / 2
     hx, hy = (bx[1] - bx[0]) / 2 + 1, (by[1] - by[0]) / 2 + 1
     fr = _f(*C.OBJECT_FRICTION)
-    parts = [f'<light pos="{_f(cx, cy, 8)}" dir="0 0 -1" directional="true" diffuse="0.6 0.6 0.6"/>',
+    parts = [f'<light pos="{_f(cx, cy, 8)}" dir="0 0 -1" directional="true" diffuse="0.35 0.35 0.35" specular="0 0 0"/>',
              f'<geom name="floor" type="plane" pos="{_f(cx, cy, 0)}" size="{_f(hx, hy, 0.1)}" material="floor" '
              f'contype="{C.BIT_STATIC}" conaffinity="0" condim="3"/>']
     # background scene physics is off (paper 5.1): walls/furniture/seat are visual only
     parts += [_box_geom(o) for o in geom["obstacles"]]
     parts += [_box_geom(b) for b in geom["final"]["seat"]]
-    parts.append(_box_geom(geom["pickup"]["support"], C.BIT_STATIC, 0,
+    parts.append(_box_geom(dict(geom["pickup"]["support"], rgba=[0.85, 0.45, 0.15, 1.0]), C.BIT_STATIC, 0,
                            f'condim="{C.OBJECT_CONDIM}" friction="{fr}"'))
     ext = max(bx[1] - bx[0], by[1] - by[0])
     parts.append(f'<camera name="top" mode="fixed" pos="{_f(cx, cy, 30)}" xyaxes="1 0 0 0 1 0" '
@@ -75,16 +75,16 @@ def _scene_worldbody(geom: dict) -> str:
 def _sensor_xml(include_guider: bool) -> str:
     s = f"""
   <sensor>
-    <framepos name="object_pos" objtype="body" objname="handled_cup"/>
-    <framequat name="object_quat" objtype="body" objname="handled_cup"/>
+    <framepos name="object_pos" objtype="xbody" objname="handled_cup"/>
+    <framequat name="object_quat" objtype="xbody" objname="handled_cup"/>
     <framepos name="ee_pos" objtype="site" objname="fetcher_ee"/>
     <framepos name="grasp_ref_pos" objtype="site" objname="object_grasp_ref"/>
     <contact name="pad_left_contact" geom1="fetcher_pad_left" body2="handled_cup" data="found"/>
     <contact name="pad_right_contact" geom1="fetcher_pad_right" body2="handled_cup" data="found"/>
     <distance name="separation" geom1="object_base" geom2="pickup_support" cutoff="{SEPARATION_CUTOFF_M}"/>"""
     if include_guider:
-        s += '\n    <framepos name="guider_root_pos" objtype="body" objname="guider_root"/>'
-    s += '\n    <framepos name="fetcher_root_pos" objtype="body" objname="fetcher_root"/>\n  </sensor>'
+        s += '\n    <framepos name="guider_root_pos" objtype="xbody" objname="guider_root"/>'
+    s += '\n    <framepos name="fetcher_root_pos" objtype="xbody" objname="fetcher_root"/>\n  </sensor>'
     return s
 
 

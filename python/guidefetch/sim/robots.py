@@ -122,7 +122,7 @@ def _arm(p: str) -> str:
 
     def finger(side: str, s: int) -> str:
         return f"""
-                      <body name="{p}_finger_{side}" pos="0 0 0">
+                      <body name="{p}_finger_{side}" gravcomp="{C.ARM_GRAVCOMP}" pos="0 0 0">
                         <joint name="{p}_finger_{side}_joint" type="slide" axis="0 {s} 0" range="0 {C.GRIPPER_OPEN_M}" armature="0.005" damping="0.5"/>
                         <geom name="{p}_pad_{side}" type="box" size="{pad_size}" pos="{_f(0, s * ph[1], L_pinch)}" mass="{C.GRIPPER_FINGER_MASS_KG / 2}" rgba="0.9 0.5 0.1 1" {pad_attr}/>
                         <geom name="{p}_finger_{side}_beam" type="box" size="{_f(0.008, 0.003, beam_len)}" pos="{_f(0, s * beam_y, beam_z)}" mass="{C.GRIPPER_FINGER_MASS_KG / 2}" rgba="0.3 0.3 0.3 1" {g_coll} condim="3"/>
@@ -130,23 +130,23 @@ def _arm(p: str) -> str:
 
     mx, my, mz = C.ARM_MOUNT_M
     return f"""
-      <body name="{p}_arm_base" pos="{_f(mx, my, mz)}">
+      <body name="{p}_arm_base" gravcomp="{C.ARM_GRAVCOMP}" pos="{_f(mx, my, mz)}">
         <joint name="{p}_{names[0]}" axis="0 0 1" range="{_f(*rng[0])}" class="{p}_arm"/>
         <geom type="cylinder" size="0.045 0.03" pos="0 0 0.03" mass="{m['base']}" rgba="0.15 0.15 0.15 1" contype="0" conaffinity="0"/>
-        <body name="{p}_arm_upper" pos="0 0 {C.ARM_SHOULDER_HEIGHT_M}">
+        <body name="{p}_arm_upper" gravcomp="{C.ARM_GRAVCOMP}" pos="0 0 {C.ARM_SHOULDER_HEIGHT_M}">
           <joint name="{p}_{names[1]}" axis="0 1 0" range="{_f(*rng[1])}" class="{p}_arm"/>
           <geom type="cylinder" size="0.04 0.035" quat="0.7071068 0.7071068 0 0" mass="{m['shoulder']}" rgba="0.15 0.15 0.15 1" contype="0" conaffinity="0"/>
           <geom type="capsule" fromto="0 0 0 0 0 {L_up}" size="0.03" mass="{m['upper']}" rgba="0.7 0.7 0.72 1" contype="0" conaffinity="0"/>
-          <body name="{p}_arm_fore" pos="0 0 {L_up}">
+          <body name="{p}_arm_fore" gravcomp="{C.ARM_GRAVCOMP}" pos="0 0 {L_up}">
             <joint name="{p}_{names[2]}" axis="0 1 0" range="{_f(*rng[2])}" class="{p}_arm"/>
             <geom type="capsule" fromto="0 0 0 0 0 {L_fore}" size="0.025" mass="{m['fore']}" rgba="0.7 0.7 0.72 1" contype="0" conaffinity="0"/>
-            <body name="{p}_arm_wrist1" pos="0 0 {L_fore}">
+            <body name="{p}_arm_wrist1" gravcomp="{C.ARM_GRAVCOMP}" pos="0 0 {L_fore}">
               <joint name="{p}_{names[3]}" axis="0 1 0" range="{_f(*rng[3])}" class="{p}_arm_wrist"/>
               <geom type="cylinder" size="0.028 0.025" quat="0.7071068 0.7071068 0 0" mass="{m['wrist1']}" rgba="0.15 0.15 0.15 1" contype="0" conaffinity="0"/>
-              <body name="{p}_arm_wrist2" pos="0 0 {L_wr / 2}">
+              <body name="{p}_arm_wrist2" gravcomp="{C.ARM_GRAVCOMP}" pos="0 0 {L_wr / 2}">
                 <joint name="{p}_{names[4]}" axis="1 0 0" range="{_f(*rng[4])}" class="{p}_arm_wrist"/>
                 <geom type="capsule" fromto="0 0 -0.03 0 0 {L_wr / 2}" size="0.024" mass="{m['wrist2']}" rgba="0.7 0.7 0.72 1" contype="0" conaffinity="0"/>
-                <body name="{p}_gripper" pos="0 0 {L_wr / 2}">
+                <body name="{p}_gripper" gravcomp="{C.ARM_GRAVCOMP}" pos="0 0 {L_wr / 2}">
                   <joint name="{p}_{names[5]}" axis="0 0 1" range="{_f(*rng[5])}" class="{p}_arm_wrist"/>
                   <geom name="{p}_palm" type="box" size="0.02 0.03 0.015" pos="0 0 0.015" mass="{m['gripper']}" rgba="0.2 0.2 0.22 1" {g_coll}/>
                   <site name="{p}_ee" pos="0 0 {L_pinch}" quat="0.7071068 0 -0.7071068 0" size="0.006" rgba="0 1 0 1"/>

@@ -21,9 +21,9 @@ from guidefetch.sim.registry import REGISTRY_DIR, SCENES, polyline_length_m
 
 WALL_T_M = 0.10
 WALL_H_M = 2.40
-WALL_RGBA = [0.82, 0.80, 0.76, 1.0]
+WALL_RGBA = [0.30, 0.30, 0.34, 1.0]
 WOOD_RGBA = [0.55, 0.40, 0.25, 1.0]
-COUNTER_RGBA = [0.85, 0.85, 0.88, 1.0]
+COUNTER_RGBA = [0.62, 0.66, 0.72, 1.0]
 SEAT_RGBA = [0.25, 0.45, 0.70, 1.0]
 SHELF_RGBA = [0.70, 0.62, 0.50, 1.0]
 STOP_STANDOFF_M = 0.45     # fetcher root to support edge at the pickup stop

@@ -1,0 +1,67 @@
+"""The backend interface shared by ``cpu`` (C MuJoCo) and ``warp`` (mujoco-warp).
+
+A backend owns physics *and* the low-level controllers of all worlds of one batch; the Rust
+executor owns every decision. One control tick is::
+
+    snapshot = backend.tick(commands)      # (nworld, nsub, NFIELD) float64, every substep
+    commands = executor.step(snapshot)     # dict of (nworld, ...) arrays
+
+Arrays always carry a leading ``nworld`` axis; there is no per-world Python in ``tick``.
+Worlds whose ``commands["active"]`` is False are frozen: not stepped, their snapshot rows
+repeat the last values (the executor skips them anyway).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldSpec:
+    """Everything that distinguishes one world of the batch."""
+
+    scene: str
+    schedule: str
+    perturbation: dict          # sim/perturb.py record, identical across the four conditions
+
+
+class Backend(Protocol):
+    name: str
+    nworld: int
+    nsub: int
+    dt_s: float
+
+    def route_end_xy(self) -> np.ndarray:
+        """``(nworld, NROUTE, 2)`` final waypoint of every route (for the executor)."""
+
+    def stabilize(self) -> None:
+        """Settle all worlds (robots standing, object on its support); mission clock starts after."""
+
+    def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
+        """Apply one control tick (``nsub`` physics substeps) and return the snapshot."""
+
+    def paths_m(self) -> dict[str, np.ndarray]:
+        """Transported root distance per robot ``(nworld,)`` (trajectory measurement)."""
+
+
+def snapshot_fields() -> list[str]:
+    from guidefetch import _core
+
+    return list(_core.SNAPSHOT_FIELDS)
+
+
+def make_backend(name: str, worlds: list[WorldSpec], **kw) -> Backend:
+    """Registry of backends; the error lists the valid names."""
+    if name == "cpu":
+        from guidefetch.sim.backend_cpu import CpuBackend
+
+        return CpuBackend(worlds, **kw)
+    if name == "warp":
+        from guidefetch.sim.backend_warp import WarpBackend
+
+        return WarpBackend(worlds, **kw)
+    from guidefetch.errors import ConfigError
+
+    raise ConfigError(f"--backend: expected one of cpu, warp; found {name!r}")

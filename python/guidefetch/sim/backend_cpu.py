@@ -1,0 +1,364 @@
+"""CPU fallback backend: C MuJoCo, one model copy per world, all worlds stepped by ``mujoco.rollout``.
+
+Per tick the controllers (numpy over ``nworld``) produce, for every substep, the actuator targets
+and the kinematic root poses (mocap) of both robots; one ``Rollout.rollout`` call steps all active
+worlds ``nsub`` substeps on a persistent thread pool and returns every substep's state and
+sensordata, from which the snapshot is assembled with array slicing only.
+
+Per-world perturbations (object mass, contact friction, starts, object pose) go into the per-world
+model copy and initial state once, before stabilization.
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from guidefetch.sim import constants as C
+from guidefetch.sim import controllers as K
+from guidefetch.sim.backend import WorldSpec
+from guidefetch.sim.model import build_mission_model, snapshot_sensor_layout
+from guidefetch.sim.registry import scene_geometry
+
+SPEC_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+SPEC_MOCAP = int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
+SPEC_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
+
+def _name(m, kind, name) -> int:
+    i = mujoco.mj_name2id(m, kind, name)
+    if i < 0:
+        raise KeyError(f"model {m.names[:20]!r}...: no {kind.name} named {name!r}")
+    return i
+
+
+class ModelIndex:
+    """Name → index lookups of one mission model (identical across scenes)."""
+
+    LEGS = ("FL", "FR", "RL", "RR")
+    LEG_PHASE = {"FL": math.pi, "FR": 0.0, "RL": 0.0, "RR": math.pi}   # diagonal pairs trot together
+
+    def __init__(self, m: mujoco.MjModel):
+        A, J, B = mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY
+        self.leg_act = {r: np.array([_name(m, A, f"{r}_{leg}_{j}") for leg in self.LEGS
+                                     for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
+        self.leg_qadr = {r: np.array([m.jnt_qposadr[_name(m, J, f"{r}_{leg}_{j}_joint")] for leg in self.LEGS
+                                      for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
+        self.arm_act = np.array([_name(m, A, f"fetcher_{j}") for j in C.ARM_JOINT_NAMES])
+        self.arm_qadr = np.array([m.jnt_qposadr[_name(m, J, f"fetcher_{j}")] for j in C.ARM_JOINT_NAMES])
+        self.finger_act = np.array([_name(m, A, f"fetcher_finger_{s}") for s in ("left", "right")])
+        self.mocap = {r: int(m.body_mocapid[_name(m, B, f"{r}_root")]) for r in ("guider", "fetcher")}
+        obj_j = _name(m, J, "handled_cup_joint")
+        self.obj_qadr = int(m.jnt_qposadr[obj_j])
+        self.obj_dadr = int(m.jnt_dofadr[obj_j])
+        self.obj_body = _name(m, B, "handled_cup")
+        self.sensors = snapshot_sensor_layout(m)
+        self.leg_phase = np.array([self.LEG_PHASE[leg] for leg in self.LEGS])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def _rot2(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], -1)
+
+
+class CpuBackend:
+    """C MuJoCo backend (see module docstring)."""
+
+    name = "cpu"
+
+    def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
+                 nthread: int | None = None, gait: str = "scripted"):
+        import os
+
+        self.cfg = controller or K.ControllerConfig()
+        self.worlds = list(worlds)
+        self.nworld = n = len(worlds)
+        self.nsub = int(self.cfg.control_substeps)
+        self.dt_s = C.TIMESTEP_S
+        base = {s: build_mission_model(s) for s in sorted({w.scene for w in worlds})}
+        self.ix = ModelIndex(next(iter(base.values())))
+        ix = self.ix
+        self.models = []
+        for w in worlds:
+            m = build_mission_model(w.scene)
+            self._perturb_model(m, w.perturbation)
+            self.models.append(m)
+        m0 = self.models[0]
+        self.nstate = mujoco.mj_stateSize(m0, SPEC_STATE)
+        self.nu = m0.nu
+        self.nctrl = mujoco.mj_stateSize(m0, SPEC_CTRL | SPEC_MOCAP)
+        self.nsens = m0.nsensordata
+        self.nthread = nthread or max(1, min(os.cpu_count() or 1, n))
+        self._datas = [mujoco.MjData(m0) for _ in range(self.nthread)]
+        self._pool = mujoco.rollout.Rollout(nthread=self.nthread)
+
+        # --- routes, starts, transport -----------------------------------------------------------
+        geoms = {s: scene_geometry(s) for s in base}
+        self.routes = K.RouteTable([{k: v["waypoints"] for k, v in geoms[w.scene]["routes"].items()} for w in worlds])
+        sched = np.array([w.schedule for w in worlds])
+        self.parked = sched == "sequential"
+        start = {r: np.array([[geoms[w.scene]["starts"][r][k] for k in ("x", "y")] for w in worlds]) for r in ("guider", "fetcher")}
+        syaw = {r: np.array([geoms[w.scene]["starts"][r]["yaw"] for w in worlds]) for r in ("guider", "fetcher")}
+        off = {r: np.array([w.perturbation[f"{r}_start_offset_m"][:2] for w in worlds]) for r in ("guider", "fetcher")}
+        start["guider"][self.parked] = np.asarray(C.PARKED_XY_M)
+        off["guider"][self.parked] = 0.0
+        self.transport = {r: K.RouteTransport(self.routes, start[r], syaw[r], off[r],
+                                              getattr(self.cfg, f"{r}_speed_mps"), self.cfg.turn_blend_m)
+                          for r in ("guider", "fetcher")}
+        from guidefetch.sim.grasp import GraspConfig
+        from guidefetch.sim.robots import stand_height_m
+
+        self.geoms = geoms
+        self.grasp_cfg = GraspConfig()
+
+        self.root_z = {r: stand_height_m(r) for r in ("guider", "fetcher")}
+        stand = {"guider": C.GUIDER_STAND_Q_RAD, "fetcher": C.FETCHER_STAND_Q_RAD}
+        self.gait = {r: K.gait_from_config(gait, stand_q=np.tile([stand[r][j] for j in ("hip", "thigh", "calf")], 4),
+                                           nworld=n, stride_m=self.cfg.gait_stride_m,
+                                           thigh_amp=self.cfg.gait_thigh_amp_rad, calf_amp=self.cfg.gait_calf_amp_rad)
+                     for r in ("guider", "fetcher")}
+        for g in self.gait.values():
+            if hasattr(g, "LEG_PHASE"):
+                g.LEG_PHASE = ix.leg_phase
+
+        # --- initial state -------------------------------------------------------------------------
+        self.state = np.zeros((n, self.nstate))
+        self.ctrl = np.zeros((n, self.nu))
+        d = self._datas[0]
+        for i, (w, m) in enumerate(zip(worlds, self.models)):
+            mujoco.mj_resetData(m, d)
+            self._place(m, d, i, w)
+            mujoco.mj_forward(m, d)
+            mujoco.mj_getState(m, d, self.state[i], SPEC_STATE)
+            self.ctrl[i] = d.ctrl
+        self.mocap_pos = np.zeros((n, 2, 3))
+        self.mocap_quat = np.zeros((n, 2, 4))
+        for r in ("guider", "fetcher"):
+            k = ix.mocap[r]
+            self.mocap_pos[:, k, :2] = self.transport[r].xy
+            self.mocap_pos[:, k, 2] = self.root_z[r]
+            self.mocap_quat[:, k] = K.yaw_to_quat(self.transport[r].yaw)
+        self.arm = None
+        self.time_s = 0.0
+        self.sync_rel = None
+        self.last_snapshot = None
+        self.active = np.ones(n, dtype=bool)
+        from guidefetch import _core
+
+        self.fields = {f: i for i, f in enumerate(_core.SNAPSHOT_FIELDS)}
+        self.nfield = len(self.fields)
+        self.stand_ctrl = self.ctrl.copy()
+        self._was_sync = np.zeros(n, dtype=bool)
+        self.steps_total = 0
+
+    # -- setup ------------------------------------------------------------------------------------
+    def _perturb_model(self, m: mujoco.MjModel, p: dict) -> None:
+        from guidefetch.sim.world import apply_perturbation_to_model
+
+        apply_perturbation_to_model(m, p)
+
+    def _place(self, m, d, i, w: WorldSpec) -> None:
+        from guidefetch.sim.world import reset_mission_data
+
+        reset_mission_data(m, d, w.scene, w.schedule, w.perturbation)
+
+    def _grasp_keyposes(self) -> dict[str, np.ndarray]:
+        """Per-world arm keyframes by world-frame IK to the registered handle, solved once from the
+        settled state with the fetcher root at its (perturbed) pickup stop pose. Not in the tick loop."""
+        from guidefetch.sim.grasp import plan_grasp
+
+        ix = self.ix
+        keys = ("stow", "stage", "pregrasp", "grasp", "lift")
+        out = {k: np.zeros((self.nworld, 6)) for k in keys}
+        self.ik_err_m = np.zeros(self.nworld)
+        d = self._datas[0]
+        for i, (w, m) in enumerate(zip(self.worlds, self.models)):
+            mujoco.mj_setState(m, d, self.state[i], SPEC_STATE)
+            stop = self.geoms[w.scene]["pickup"]["fetcher_stop"]
+            off = self.transport["fetcher"].offset_xy[i]
+            k = ix.mocap["fetcher"]
+            d.mocap_pos[k] = (stop["x"] + off[0], stop["y"] + off[1], self.root_z["fetcher"])
+            d.mocap_quat[k] = K.yaw_to_quat(np.array(stop["yaw"]))
+            plan = plan_grasp(m, d, self.grasp_cfg)
+            for key in keys:
+                out[key][i] = getattr(plan, key)
+            self.ik_err_m[i] = plan.ik_pos_err_m
+        return out
+
+    def route_end_xy(self) -> np.ndarray:
+        return self.routes.end_xy
+
+    # -- stepping -----------------------------------------------------------------------------------
+    def _control_block(self, idx, ctrl_seq, mpos_seq, mquat_seq) -> np.ndarray:
+        blk = np.empty((len(idx), self.nsub, self.nctrl))
+        blk[:, :, :self.nu] = ctrl_seq
+        blk[:, :, self.nu:self.nu + 6] = mpos_seq.reshape(len(idx), self.nsub, 6)
+        blk[:, :, self.nu + 6:] = mquat_seq.reshape(len(idx), self.nsub, 8)
+        return blk
+
+    def _rollout(self, idx: np.ndarray, control: np.ndarray):
+        models = [self.models[i] for i in idx]
+        state, sens = self._pool.rollout(models, self._datas, self.state[idx], control,
+                                         control_spec=SPEC_CTRL | SPEC_MOCAP, nstep=self.nsub)
+        self.steps_total += len(idx) * self.nsub
+        return state, sens
+
+    def stabilize(self) -> None:
+        n_ticks = max(1, int(round(self.cfg.stabilization_s / (self.dt_s * self.nsub))))
+        idx = np.arange(self.nworld)
+        ctrl = np.repeat(self.ctrl[:, None, :], self.nsub, 1)
+        mp = np.repeat(self.mocap_pos[:, None], self.nsub, 1)
+        mq = np.repeat(self.mocap_quat[:, None], self.nsub, 1)
+        blk = self._control_block(idx, ctrl, mp, mq)
+        for _ in range(n_ticks):
+            state, sens = self._rollout(idx, blk)
+            self.state[:] = state[:, -1]
+        self._sens_last = sens[:, -1]
+        self.arm = self._grasp_keyposes()     # per-world keyframes from the settled state (once)
+        self.time_s = 0.0
+
+
+    def _arm_targets(self, mode: np.ndarray, elapsed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arm joint targets ``(nworld, 6)`` and finger targets ``(nworld,)`` from the fetcher mode."""
+        a, cfg = self.arm, self.exec_cfg
+        q = a["stow"].copy()
+
+        def blend(m, q0, q1, dur):
+            sel = mode == m
+            if sel.any():
+                u = np.clip(elapsed[sel] / max(dur, 1e-9), 0.0, 1.0)[:, None]
+                u = u * u * (3 - 2 * u)                          # smoothstep: no velocity jumps
+                q[sel] = q0[sel] + u * (q1[sel] - q0[sel])
+
+        blend(K.STAGE, a["stow"], a["stage"], cfg["stage_s"])
+        sel = mode == K.APPROACH
+        if sel.any():
+            half = 0.5 * cfg["approach_s"]
+            e = elapsed[sel]
+            u1 = np.clip(e / half, 0, 1)[:, None]
+            u2 = np.clip((e - half) / half, 0, 1)[:, None]
+            q[sel] = np.where(e[:, None] < half, a["stage"][sel] + u1 * (a["pregrasp"][sel] - a["stage"][sel]),
+                              a["pregrasp"][sel] + u2 * (a["grasp"][sel] - a["pregrasp"][sel]))
+        q[mode == K.CLOSE] = a["grasp"][mode == K.CLOSE]
+        blend(K.LIFT, a["grasp"], a["lift"], cfg["lift_s"])
+        for m in (K.HOLD, K.CARRY, K.DONE):
+            q[mode == m] = a["lift"][mode == m]
+        # same finger law as sim/grasp.arm_command: ramp past closed so the force limit squeezes
+        closed = C.GRIPPER_CLOSED_M - self.grasp_cfg.close_overshoot_m
+        g = np.full(mode.shape, C.GRIPPER_OPEN_M)
+        sel = mode == K.CLOSE
+        u = np.clip(elapsed[sel] / self.grasp_cfg.close_s, 0, 1)
+        u = u * u * (3 - 2 * u)
+        g[sel] = C.GRIPPER_OPEN_M + u * (closed - C.GRIPPER_OPEN_M)
+        g[np.isin(mode, (K.LIFT, K.HOLD, K.CARRY, K.DONE))] = closed
+        return q, g
+
+    def set_executor_config(self, gate_cfg: dict) -> None:
+        """Phase durations the controllers interpolate over (owned by the Rust gate config)."""
+        self.exec_cfg = gate_cfg
+
+    def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
+        ix, n, ns = self.ix, self.nworld, self.nsub
+        mode, route, elapsed = commands["mode"], commands["route"], commands["mode_elapsed_s"]
+        active, sync = commands["active"], commands["sync_object"]
+        idx = np.nonzero(active)[0]
+        out = np.empty((n, ns, self.nfield))
+        if self.last_snapshot is not None:
+            out[:] = self.last_snapshot[:, -1:, :]
+        if len(idx) == 0:
+            return out
+        xy, yaw, prog = {}, {}, {}
+        for r, k in (("guider", 0), ("fetcher", 1)):
+            before = self.transport[r].xy.copy()
+            xy[r], yaw[r], prog[r] = self.transport[r].advance(mode[:, k], route[:, k], ns, self.dt_s)
+            step = np.linalg.norm(self.transport[r].xy - before, axis=1)
+            moving = step > 0
+            self.ctrl[:, ix.leg_act[r]] = self.gait[r].targets(moving, step)
+            m = ix.mocap[r]
+            # mocap per substep: (nworld, nsub, 3) positions and quats
+            self._mpos = getattr(self, "_mpos", np.zeros((n, ns, 2, 3)))
+            self._mquat = getattr(self, "_mquat", np.zeros((n, ns, 2, 4)))
+            self._mpos[:, :, m, :2] = xy[r]
+            self._mpos[:, :, m, 2] = self.root_z[r]
+            self._mquat[:, :, m] = K.yaw_to_quat(yaw[r])
+        qa, qg = self._arm_targets(mode[:, 1], elapsed[:, 1])
+        self.ctrl[:, ix.arm_act] = qa
+        self.ctrl[:, ix.finger_act] = qg[:, None]
+        ctrl = np.repeat(self.ctrl[idx, None, :], ns, 1)
+        blk = self._control_block(idx, ctrl, self._mpos[idx], self._mquat[idx])
+        state, sens = self._rollout(idx, blk)
+        # object pose synchronization with the end effector, only after the hold gate passed
+        self._sync(idx, sync[idx], state, sens, yaw["fetcher"][idx, -1])
+        self.state[idx] = state[:, -1]
+        S, F = ix.sensors, self.fields
+        t = self.time_s + self.dt_s * np.arange(1, ns + 1)
+        o = out[idx]
+        o[:, :, F["time_s"]] = t[None, :]
+        a, _ = S["guider_root_pos"]
+        o[:, :, F["guider_x"]], o[:, :, F["guider_y"]] = sens[:, :, a], sens[:, :, a + 1]
+        a, _ = S["fetcher_root_pos"]
+        o[:, :, F["fetcher_x"]], o[:, :, F["fetcher_y"]] = sens[:, :, a], sens[:, :, a + 1]
+        o[:, :, F["guider_route_progress"]] = prog["guider"][idx]
+        o[:, :, F["fetcher_route_progress"]] = prog["fetcher"][idx]
+        o[:, :, F["pad_left_contact"]] = sens[:, :, S["pad_left_contact"][0]] > 0
+        o[:, :, F["pad_right_contact"]] = sens[:, :, S["pad_right_contact"][0]] > 0
+        a, _ = S["object_pos"]
+        o[:, :, F["object_x"]:F["object_z"] + 1] = sens[:, :, a:a + 3]
+        a, _ = S["object_quat"]
+        o[:, :, F["object_qw"]:F["object_qz"] + 1] = sens[:, :, a:a + 4]
+        o[:, :, F["separation_m"]] = sens[:, :, S["separation"][0]]
+        a, _ = S["ee_pos"]
+        o[:, :, F["ee_x"]:F["ee_z"] + 1] = sens[:, :, a:a + 3]
+        a, _ = S["grasp_ref_pos"]
+        o[:, :, F["grasp_ref_x"]:F["grasp_ref_z"] + 1] = sens[:, :, a:a + 3]
+        out[idx] = o
+        self.time_s = float(t[-1])
+        self.last_snapshot = out
+        return out
+
+    def _sync(self, idx, sync, state, sens, root_yaw) -> None:
+        """Kinematically carry the object with the end effector (assisted delivery)."""
+        ix = self.ix
+        if self.sync_rel is None:
+            self.sync_rel = np.zeros((self.nworld, 3))
+            self.sync_q = np.zeros((self.nworld, 4))
+        q0 = 1 + ix.obj_qadr      # FULLPHYSICS state = [time, qpos, qvel, act, ...]
+        v0 = 1 + self.models[0].nq + ix.obj_dadr
+        ee_a = ix.sensors["ee_pos"][0]
+        new = sync & ~self._was_sync[idx]
+        if new.any():
+            w = idx[new]
+            ee = sens[new, -1, ee_a:ee_a + 3]
+            obj = state[new, -1, q0:q0 + 3]
+            rel = obj - ee
+            self.sync_rel[w, :2] = K_rot(rel[:, :2], -root_yaw[new])
+            self.sync_rel[w, 2] = rel[:, 2]
+            inv = K.yaw_to_quat(-root_yaw[new])
+            self.sync_q[w] = _quat_mul(inv, state[new, -1, q0 + 3:q0 + 7])
+        if sync.any():
+            w = idx[sync]
+            ee = sens[sync, -1, ee_a:ee_a + 3]
+            pos = ee.copy()
+            pos[:, :2] += K_rot(self.sync_rel[w, :2], root_yaw[sync])
+            pos[:, 2] += self.sync_rel[w, 2]
+            st = state[sync, -1]
+            st[:, q0:q0 + 3] = pos
+            st[:, q0 + 3:q0 + 7] = _quat_mul(K.yaw_to_quat(root_yaw[sync]), self.sync_q[w])
+            st[:, v0:v0 + 6] = 0.0
+            state[sync, -1] = st
+        self._was_sync[idx] = sync
+
+    def paths_m(self) -> dict[str, np.ndarray]:
+        return {}
+
+
+K_rot = _rot2

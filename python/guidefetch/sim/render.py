@@ -1,0 +1,176 @@
+"""Offscreen pictures of the scenes: a top-down orthographic MuJoCo render with the registered
+routes drawn into the scene (capsules with arrow heads), composed with a legend in matplotlib.
+
+Needs an OpenGL backend for ``mujoco.Renderer``: ``MUJOCO_GL=egl`` (default here; Debian:
+``apt-get install -y libegl1 libgl1`` plus ``libegl-mesa0`` for software EGL) or ``osmesa``
+(``apt-get install -y libosmesa6``). See docs/SIM.md.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from guidefetch.sim import constants as C  # noqa: E402
+from guidefetch.sim.model import build_mission_model  # noqa: E402
+from guidefetch.sim.registry import scene_geometry  # noqa: E402
+from guidefetch.sim.world import reset_mission_data  # noqa: E402
+
+ROUTE_RGBA = {
+    "guider.start_final": (0.10, 0.35, 0.95, 1.0),
+    "fetcher.start_final": (0.55, 0.35, 0.80, 1.0),
+    "fetcher.final_pickup": (0.80, 0.55, 0.95, 1.0),
+    "fetcher.start_pickup": (0.45, 0.05, 0.55, 1.0),
+    "fetcher.pickup_final": (0.75, 0.10, 0.60, 1.0),
+}
+# lateral offsets so a route and its reverse stay distinguishable
+ROUTE_OFFSET_M = {"guider.start_final": 0.0, "fetcher.start_final": -0.12, "fetcher.final_pickup": 0.12,
+                  "fetcher.start_pickup": -0.06, "fetcher.pickup_final": 0.06}
+ROUTE_Z_M = 2.7   # above the 2.4 m walls
+
+
+def _add(scn, gtype, a, b, width, rgba):
+    if scn.ngeom >= scn.maxgeom:
+        return
+    g = scn.geoms[scn.ngeom]
+    mujoco.mjv_initGeom(g, gtype, np.zeros(3), np.zeros(3), np.zeros(9), np.asarray(rgba, np.float32))
+    mujoco.mjv_connector(g, gtype, width, np.asarray(a, float), np.asarray(b, float))
+    scn.ngeom += 1
+
+
+def _add_sphere(scn, p, r, rgba):
+    if scn.ngeom >= scn.maxgeom:
+        return
+    mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([r, 0, 0]),
+                        np.asarray(p, float), np.eye(3).reshape(9), np.asarray(rgba, np.float32))
+    scn.ngeom += 1
+
+
+def _offset_polyline(wp, d):
+    wp = np.asarray(wp, float)
+    out = []
+    for i in range(len(wp)):
+        a, b = wp[max(i - 1, 0)], wp[min(i + 1, len(wp) - 1)]
+        t = b - a
+        n = np.array([-t[1], t[0]]) / (np.linalg.norm(t) + 1e-12)
+        out.append(wp[i] + d * n)
+    return np.array(out)
+
+
+def render_top_down(scene: str, width_px: int = 1600) -> np.ndarray:
+    """RGB image (H, W, 3) of the scene from above with both robots at their starts and every route."""
+    geom = scene_geometry(scene)
+    model = build_mission_model(scene, "parallel")
+    data = mujoco.MjData(model)
+    reset_mission_data(model, data, scene, "parallel")
+    bx, by = geom["bounds"]["x"], geom["bounds"]["y"]
+    margin = 0.6
+    wx, wy = bx[1] - bx[0] + 2 * margin, by[1] - by[0] + 2 * margin
+    height_px = int(round(width_px * wy / wx))
+    cam = model.camera("top").id
+    model.cam_fovy[cam] = wy           # orthographic: fovy is the visible height in metres
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width_px)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height_px)
+    with mujoco.Renderer(model, height_px, width_px, max_geom=4000) as r:
+        opt = mujoco.MjvOption()
+        opt.sitegroup[:] = 1
+        r.update_scene(data, camera="top", scene_option=opt)
+        scn = r.scene
+        for name in C.ROUTE_NAMES:
+            wp = _offset_polyline(geom["routes"][name]["waypoints"], ROUTE_OFFSET_M[name])
+            rgba = ROUTE_RGBA[name]
+            w = 0.06 if name.startswith("guider") else 0.05
+            for a, b in zip(wp[:-1], wp[1:]):
+                _add(scn, mujoco.mjtGeom.mjGEOM_CAPSULE, [*a, ROUTE_Z_M], [*b, ROUTE_Z_M], w, rgba)
+                L = np.linalg.norm(b - a)
+                if L > 0.6:   # arrow head at the segment middle, pointing along the route
+                    m = (a + b) / 2
+                    t = (b - a) / L
+                    _add(scn, mujoco.mjtGeom.mjGEOM_ARROW, [*(m - 0.25 * t), ROUTE_Z_M + 0.05],
+                         [*(m + 0.25 * t), ROUTE_Z_M + 0.05], 0.12, rgba)
+            for p in wp:
+                _add_sphere(scn, [*p, ROUTE_Z_M + 0.02], 0.07, rgba)
+        stop = geom["pickup"]["fetcher_stop"]
+        _add_sphere(scn, [stop["x"], stop["y"], ROUTE_Z_M + 0.1], 0.14, (1.0, 0.6, 0.0, 1.0))
+        for robot, p in geom["final"]["stops"].items():
+            _add_sphere(scn, [p["x"], p["y"], ROUTE_Z_M + 0.1], 0.12, (0.0, 0.7, 0.2, 1.0))
+        return r.render().copy()
+
+
+def save_scene_png(scene: str, out_path: str, width_px: int = 1600) -> str:
+    """Top-down render plus title/legend (route lengths, schedule totals vs the paper) as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    geom = scene_geometry(scene)
+    img = render_top_down(scene, width_px)
+    h, w = img.shape[:2]
+    fig = plt.figure(figsize=(w / 100, h / 100 + 1.6), dpi=100)
+    ax = fig.add_axes([0, 0, 1, h / (h + 160)])
+    ax.imshow(img)
+    ax.axis("off")
+    handles = [Line2D([0], [0], color=ROUTE_RGBA[n][:3], lw=5,
+                      label=f"{n}  {geom['routes'][n]['length_m']:.2f} m") for n in C.ROUTE_NAMES]
+    handles += [Line2D([0], [0], marker="o", color="w", markerfacecolor=(1, 0.6, 0), markersize=12,
+                       label="fetcher stop at pickup"),
+                Line2D([0], [0], marker="o", color="w", markerfacecolor=(0, 0.7, 0.2), markersize=12,
+                       label="final-station stops")]
+    t = geom["totals_m"]
+    p = geom["paper_totals_m"]
+    fig.suptitle(f"{scene}: sequential {t['sequential']:.2f} m (paper {p['sequential']:.2f}), "
+                 f"parallel {t['parallel']:.2f} m (paper {p['parallel']:.2f})", y=0.995, fontsize=14)
+    fig.legend(handles=handles, loc="upper center", ncol=4, fontsize=10, bbox_to_anchor=(0.5, 0.975),
+               frameon=False)
+    os.makedirs(os.path.dirname(os.path.abspath(out_path)), exist_ok=True)
+    fig.savefig(out_path)
+    plt.close(fig)
+    return out_path
+
+
+def render_grasp_frames(scene: str, out_path: str, times_s=(2.0, 4.2, 5.2, 6.5), seed: int = 0) -> str:
+    """Side views of the grasp trial at a few times (for docs and for looking at the physics)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from guidefetch.sim.grasp import run_grasp_trial
+    from guidefetch.sim.perturb import perturbation
+
+    rec = perturbation(scene, seed)
+    frames = []
+    meas = run_grasp_trial(scene, rec, frames=frames)
+    model = build_mission_model(scene, "parallel")
+    from guidefetch.sim.world import apply_perturbation_to_model
+    apply_perturbation_to_model(model, rec)
+    data = mujoco.MjData(model)
+    stop = scene_geometry(scene)["pickup"]["fetcher_stop"]
+    fig, axes = plt.subplots(1, len(times_s), figsize=(4 * len(times_s), 4.4))
+    with mujoco.Renderer(model, 480, 480) as r:
+        for ax, t in zip(axes, times_s):
+            tt, phase, q = min(frames, key=lambda f: abs(f[0] - t))
+            data.qpos[:] = q
+            reset_root = model.body("fetcher_root").mocapid[0]
+            data.mocap_pos[reset_root][:2] = (stop["x"], stop["y"])
+            from guidefetch.sim.robots import yaw_quat, stand_height_m
+            data.mocap_pos[reset_root][2] = stand_height_m("fetcher")
+            data.mocap_quat[reset_root] = yaw_quat(stop["yaw"])
+            mujoco.mj_forward(model, data)
+            cam = mujoco.MjvCamera()
+            cam.lookat[:] = data.site("object_grasp_ref").xpos
+            cam.distance, cam.elevation = 0.45, -15
+            cam.azimuth = np.degrees(stop["yaw"]) + 110
+            r.update_scene(data, camera=cam)
+            ax.imshow(r.render())
+            ax.set_title(f"t={tt:.2f} s  {phase}")
+            ax.axis("off")
+    fig.suptitle(f"{scene} seed {seed}: peak rise {meas['peak_rise_m'] * 1000:.1f} mm, "
+                 f"max tilt {meas['max_tilt_deg']:.2f} deg, hold contact {meas['contact_fraction']:.2f}")
+    fig.tight_layout()
+    fig.savefig(out_path)
+    plt.close(fig)
+    return out_path

@@ -1,0 +1,218 @@
+"""Batch runner: episode list → plans → one batched launch → run records.
+
+All episodes of a run (every scene and condition) are worlds of ONE batch. Plans are
+instantiated before the batch starts (scripted through the same parser and validator as online
+output; online through ``guidefetch.llm``). Plan-invalid episodes are recorded at once with
+``first_failed_gate = "plan.invalid"`` and count in every denominator; they are not simulated.
+
+The hot loop is ``snapshot = backend.tick(commands); commands = executor.step(snapshot)``;
+a world's record is appended (fsynced) the moment its episode ends, so an interrupted run keeps
+everything finished and ``--resume`` reruns only what is missing.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from guidefetch import _core
+from guidefetch.errors import ConfigError, PlanValidationError
+from guidefetch.runs import Episode, RecordStore, code_version, write_json_atomic
+from guidefetch.sim import constants as C
+from guidefetch.sim.backend import WorldSpec, make_backend
+from guidefetch.sim.controllers import ControllerConfig
+
+SCHEMA_VERSION = 1
+
+
+@dataclasses.dataclass
+class PlanOutcome:
+    """A plan ready for the executor (or the reason there is none)."""
+
+    accepted: bool
+    raw: str | None
+    normalized: dict | None
+    errors: list
+    levels: list | None
+    compiled: str          # compile_plan output JSON, "" when not accepted
+    llm: dict | None = None
+    agreement_with_scripted: bool | None = None
+    plan_s: float = 0.0
+
+
+def registry_ids(scene: str) -> dict[str, str]:
+    reg = json.loads(_core.registry_json(scene))
+    st = {s["kind"]: s["id"] for s in reg["stations"]}
+    return {"pickup": st["pickup"], "final": st["final"], "object": reg["objects"][0]["id"]}
+
+
+def validated_plan(raw: str, scene: str, schedule: str) -> PlanOutcome:
+    """Parse → normalize → validate → compile, the same path for scripted and online plans."""
+    t0 = time.perf_counter()
+    v = json.loads(_core.validate_plan(raw, scene, schedule))
+    compiled = ""
+    if v["accepted"]:
+        compiled = _core.compile_plan(json.dumps(v["plan"]), schedule)
+    return PlanOutcome(v["accepted"], raw, v.get("plan"), v.get("errors", []), v.get("levels"), compiled,
+                       plan_s=time.perf_counter() - t0)
+
+
+def scripted_plans(episodes: list[Episode]) -> dict[tuple, PlanOutcome]:
+    out = {}
+    for e in episodes:
+        raw = _core.scripted_plan_json(e.scene, e.schedule)
+        p = validated_plan(raw, e.scene, e.schedule)
+        if not p.accepted:   # the scripted reference must pass the same validator
+            raise PlanValidationError(f"scripted plan for {e.scene}/{e.schedule} rejected", p.errors)
+        out[e.key] = p
+    return out
+
+
+def online_plans(episodes: list[Episode], llm_config: dict | None) -> dict[tuple, PlanOutcome]:
+    from guidefetch.llm.provenance import instantiate_online_plans
+
+    if not episodes:
+        return {}
+    outcomes = instantiate_online_plans([(e.scene, e.seed, e.schedule) for e in episodes], llm_config or {})
+    out = {}
+    for e, o in zip(episodes, outcomes):
+        d = o if isinstance(o, dict) else o.to_json() if hasattr(o, "to_json") else dataclasses.asdict(o)
+        raw = d.get("raw") if d.get("raw") is not None else d.get("raw_response")
+        norm = d.get("normalized") or d.get("plan")
+        accepted = bool(d.get("accepted"))
+        compiled = _core.compile_plan(json.dumps(norm), e.schedule) if accepted else ""
+        out[e.key] = PlanOutcome(accepted, raw, norm if accepted else None, d.get("errors", []),
+                                 d.get("levels"), compiled, llm=d.get("llm"),
+                                 agreement_with_scripted=d.get("agreement_with_scripted"),
+                                 plan_s=float(d.get("plan_s", 0.0) or 0.0))
+    return out
+
+
+def _record(e: Episode, plan: PlanOutcome, result: dict | None, perturbation: dict, config: dict,
+            backend: str, wall_s: float, version: str) -> dict:
+    rec = {
+        "schema_version": SCHEMA_VERSION, "episode_id": e.id, "scene": e.scene, "seed": e.seed,
+        "provenance": e.provenance, "schedule": e.schedule, "backend": backend,
+        "plan": {"raw": plan.raw, "normalized": plan.normalized,
+                 "validation": {"accepted": plan.accepted, "errors": plan.errors},
+                 "levels": plan.levels, "agreement_with_scripted": plan.agreement_with_scripted},
+        "llm": plan.llm, "perturbation": perturbation, "config": config,
+        "timings": {"wall_s": wall_s, "plan_s": plan.plan_s}, "code_version": version,
+    }
+    if result is None:   # plan-invalid: never simulated, still a failure in every denominator
+        rec |= {"actions": [], "terminal": {k: False for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},
+                "success": False, "first_failed_gate": "plan.invalid", "failed_checks": ["plan.invalid"],
+                "makespan_s": None, "sim_time_s": 0.0, "lift": None,
+                "paths_m": {"guider": None, "fetcher": 0.0, "total": 0.0}, "segments_m": {}}
+    else:
+        for k in ("actions", "terminal", "success", "first_failed_gate", "failed_checks", "makespan_s",
+                  "sim_time_s", "lift", "paths_m", "segments_m"):
+            rec[k] = result.get(k)
+    return json.loads(_core.check_record(json.dumps(rec)))
+
+
+def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "cpu", resume: bool = False,
+              llm_config: dict | None = None, controller: ControllerConfig | None = None,
+              gate_overrides: dict | None = None, progress: bool = True, backend_kw: dict | None = None) -> dict:
+    """Run ``episodes`` as one batch into ``out_dir``; return a summary dict."""
+    from guidefetch.sim.perturb import perturbation
+
+    out = Path(out_dir)
+    store = RecordStore(out)
+    if store.path.exists() and not resume:
+        raise ConfigError(f"{store.path} exists: pass --resume to continue that run, or choose a new --out")
+    out.mkdir(parents=True, exist_ok=True)
+    store.repair()
+    done = store.done_keys()
+    todo = [e for e in episodes if e.key not in done]
+    controller = controller or ControllerConfig()
+    gates = json.loads(_core.gate_config_json()) | (gate_overrides or {})
+    version = code_version()
+    config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config()}
+    write_json_atomic(out / "manifest.json", {
+        "code_version": version, "backend": backend, "config": config, "schema_version": SCHEMA_VERSION,
+        "episodes": [e.to_json() for e in episodes], "argv": sys.argv,
+    })
+    summary = {"episodes": len(episodes), "skipped_done": len(episodes) - len(todo), "ran": 0}
+    if not todo:
+        return summary
+    t_plan = time.perf_counter()
+    plans = scripted_plans([e for e in todo if e.provenance == "scripted"])
+    plans |= online_plans([e for e in todo if e.provenance == "online"], llm_config)
+    if any(e.provenance == "online" for e in todo):
+        _attach_agreement(plans, todo)
+    summary["plan_wall_s"] = time.perf_counter() - t_plan
+    perts = {(e.scene, e.seed): perturbation(e.scene, e.seed) for e in todo}
+    t0 = time.perf_counter()
+    sim_eps = [e for e in todo if plans[e.key].accepted]
+    for e in todo:
+        if not plans[e.key].accepted:
+            store.append(_record(e, plans[e.key], None, perts[(e.scene, e.seed)], config, backend, 0.0, version))
+    summary["plan_invalid"] = len(todo) - len(sim_eps)
+    if sim_eps:
+        summary |= _simulate(sim_eps, plans, perts, store, config, gates, controller, backend, version,
+                             progress, backend_kw or {})
+    summary["ran"] = len(todo)
+    summary["wall_s"] = time.perf_counter() - t0
+    return summary
+
+
+def _attach_agreement(plans: dict, todo: list[Episode]) -> None:
+    """Normalized-plan agreement with the scripted reference of the same (scene, seed, schedule)."""
+    for e in todo:
+        p = plans[e.key]
+        if e.provenance != "online":
+            continue
+        ref = validated_plan(_core.scripted_plan_json(e.scene, e.schedule), e.scene, e.schedule).normalized
+        p.agreement_with_scripted = bool(p.accepted and json.dumps(p.normalized, sort_keys=True) == json.dumps(ref, sort_keys=True))
+
+
+def _simulate(eps, plans, perts, store, config, gates, controller, backend_name, version, progress, backend_kw):
+    from tqdm import tqdm
+
+    worlds = [WorldSpec(e.scene, e.schedule, perts[(e.scene, e.seed)]) for e in eps]
+    t_build = time.perf_counter()
+    be = make_backend(backend_name, worlds, controller=controller, **backend_kw)
+    be.set_executor_config(gates)
+    ids = [registry_ids(e.scene) for e in eps]
+    ex = _core.Executor([plans[e.key].compiled for e in eps], [e.schedule for e in eps],
+                        [i["pickup"] for i in ids], [i["final"] for i in ids], [i["object"] for i in ids],
+                        json.dumps(gates), np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    be.stabilize()
+    build_s = time.perf_counter() - t_build
+    t_loop = time.perf_counter()
+    commands = ex.commands()
+    written = np.zeros(len(eps), dtype=bool)
+    bar = tqdm(total=len(eps), unit="ep", desc=f"{backend_name} x{len(eps)}", disable=not progress,
+               dynamic_ncols=True, mininterval=1.0)
+    ticks = 0
+    t_ep0 = time.perf_counter()
+    while True:
+        snap = be.tick(commands)
+        commands = ex.step(snap)
+        ticks += 1
+        finished = ~commands["active"] & ~written
+        if finished.any():
+            _write(ex, eps, plans, perts, store, config, backend_name, version, np.nonzero(finished)[0], t_ep0)
+            written |= finished
+            bar.update(int(finished.sum()))
+        if ex.done():
+            break
+        if ticks % 50 == 0:
+            bar.set_postfix(sim_s=f"{be.time_s:.0f}", refresh=False)
+    bar.close()
+    loop_s = time.perf_counter() - t_loop
+    return {"build_s": build_s, "loop_s": loop_s, "ticks": ticks, "world_steps": int(getattr(be, "steps_total", 0)),
+            "sim_time_s": float(be.time_s)}
+
+
+def _write(ex, eps, plans, perts, store, config, backend, version, worlds, t0) -> None:
+    results = ex.results_json()
+    for w in worlds:
+        e = eps[w]
+        store.append(_record(e, plans[e.key], json.loads(results[w]), perts[(e.scene, e.seed)], config,
+                             backend, time.perf_counter() - t0, version))

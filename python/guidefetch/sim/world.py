@@ -1,0 +1,93 @@
+"""Per-episode world setup on a compiled mission model: perturbation, spawn, initial state.
+
+Model-side (per world; mujoco_warp batches these as ``body_mass``/``body_inertia``/``geom_friction``):
+:func:`apply_perturbation_to_model`. Data-side: :func:`reset_mission_data` puts both roots at their
+(perturbed) starts -- the guider parked in sequential worlds --, spawns the cup on its support at the
+(perturbed) registered pickup pose, stows the arm, opens the gripper and sets standing leg targets.
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from guidefetch.sim import constants as C
+from guidefetch.sim.objects import inertia_kgm2
+from guidefetch.sim.registry import scene_geometry
+from guidefetch.sim.robots import LEGS, stand_height_m, yaw_quat
+
+OBJECT_GEOMS = ("object_base", "object_body", "object_handle_bar", "object_handle_top",
+                "object_handle_bottom")
+FRICTION_GEOMS = OBJECT_GEOMS + ("fetcher_pad_left", "fetcher_pad_right", "pickup_support")
+
+
+def _id(m, kind, name) -> int:
+    i = mujoco.mj_name2id(m, kind, name)
+    if i < 0:
+        raise KeyError(f"model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
+    return i
+
+
+def apply_perturbation_to_model(model: mujoco.MjModel, rec: dict) -> None:
+    """Object mass/inertia and contact friction from the perturbation record (in place)."""
+    b = _id(model, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
+    model.body_mass[b] = rec["object_mass_kg"]
+    model.body_inertia[b] = inertia_kgm2(rec["object_mass_kg"])
+    for g in FRICTION_GEOMS:
+        model.geom_friction[_id(model, mujoco.mjtObj.mjOBJ_GEOM, g), 0] = rec["friction"]
+    # body_invweight0 (constraint regularization) depends on mass; stale values destabilize contacts
+    # when the mass changes a lot (e.g. the 1000x-heavier test object)
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+
+
+def object_spawn_pose(scene: str, rec: dict | None = None) -> tuple[np.ndarray, float]:
+    """Cup base position (3,) and yaw (rad) at the registered pickup pose plus the perturbation."""
+    op = scene_geometry(scene)["pickup"]["object_pose"]
+    dx, dy = rec["object_offset_m"] if rec else (0.0, 0.0)
+    dyaw = math.radians(rec["object_yaw_offset_deg"]) if rec else 0.0
+    return np.array([op["x"] + dx, op["y"] + dy, op["z"]]), op["yaw"] + dyaw
+
+
+def set_root(model, data, robot: str, x: float, y: float, yaw: float) -> None:
+    mid = model.body_mocapid[_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{robot}_root")]
+    data.mocap_pos[mid] = (x, y, stand_height_m(robot))
+    data.mocap_quat[mid] = yaw_quat(yaw)
+
+
+def joint_qadr(model, name: str) -> int:
+    return int(model.jnt_qposadr[_id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])
+
+
+def set_arm(model, data, q6, finger_m: float) -> None:
+    """Arm joints, gripper fingers and their actuator targets."""
+    for n, q in zip(C.ARM_JOINT_NAMES, q6):
+        data.qpos[joint_qadr(model, f"fetcher_{n}")] = q
+        data.ctrl[_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"fetcher_{n}")] = q
+    for side in ("left", "right"):
+        data.qpos[joint_qadr(model, f"fetcher_finger_{side}_joint")] = finger_m
+        data.ctrl[_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"fetcher_finger_{side}")] = finger_m
+
+
+def reset_mission_data(model, data, scene: str, schedule: str, rec: dict | None = None) -> None:
+    """Initial state of one mission world (see module docstring). Calls mj_forward."""
+    mujoco.mj_resetData(model, data)
+    st = scene_geometry(scene)["starts"]
+    for robot in ("guider", "fetcher"):
+        off = rec[f"{robot}_start_offset_m"] if rec else (0.0, 0.0)
+        s = st[robot]
+        if robot == "guider" and schedule == "sequential":
+            set_root(model, data, "guider", *C.PARKED_XY_M, 0.0)
+        else:
+            set_root(model, data, robot, s["x"] + off[0], s["y"] + off[1], s["yaw"])
+        q = C.GUIDER_STAND_Q_RAD if robot == "guider" else C.FETCHER_STAND_Q_RAD
+        for leg, _, _ in LEGS:
+            for j in ("hip", "thigh", "calf"):
+                data.qpos[joint_qadr(model, f"{robot}_{leg}_{j}_joint")] = q[j]
+                data.ctrl[_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{robot}_{leg}_{j}")] = q[j]
+    set_arm(model, data, C.ARM_STOW_Q_RAD, C.GRIPPER_OPEN_M)
+    pos, yaw = object_spawn_pose(scene, rec)
+    a = joint_qadr(model, "handled_cup_joint")
+    data.qpos[a:a + 3] = pos + (0, 0, 1e-4)      # 0.1 mm above the support: settles, no initial penetration
+    data.qpos[a + 3:a + 7] = yaw_quat(yaw)
+    mujoco.mj_forward(model, data)

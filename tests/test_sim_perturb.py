@@ -1,0 +1,41 @@
+"""Perturbation records: deterministic per (scene, seed), different across seeds, within bounds."""
+import json
+
+import pytest
+
+from guidefetch.sim.perturb import check_perturbation, generator_seed, perturbation
+from guidefetch.sim.registry import SCENES
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_identical_when_generated_twice(scene):
+    a, b = perturbation(scene, 7), perturbation(scene, 7)
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    assert json.loads(json.dumps(a)) == a
+
+
+def test_differs_across_seeds_and_scenes():
+    recs = [json.dumps({k: v for k, v in perturbation(s, i).items() if k not in ("seed", "scene")})
+            for s in SCENES for i in range(30)]
+    assert len(set(recs)) == len(recs)
+    assert generator_seed("home", 0) != generator_seed("home", 1) != generator_seed("hospital", 1)
+
+
+def test_stable_across_processes():
+    # a fixed value: Python's salted hash() would change it between interpreter runs
+    assert generator_seed("home", 0) == 1264264003656708608
+    import subprocess, sys
+    out = subprocess.run([sys.executable, "-c", "from guidefetch.sim.perturb import generator_seed as g;"
+                          "print(g('home', 3))"], capture_output=True, text=True, check=True).stdout
+    assert int(out) == generator_seed("home", 3)
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_within_bounds(scene):
+    for seed in range(50):
+        assert check_perturbation(perturbation(scene, seed)) == []
+
+
+def test_bound_check_can_fail():
+    rec = dict(perturbation("home", 0), object_mass_kg=0.006, object_yaw_offset_deg=0.7)
+    assert {v["rule"] for v in check_perturbation(rec)} == {"perturb.object_mass", "perturb.object_yaw"}

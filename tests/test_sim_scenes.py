@@ -1,0 +1,107 @@
+"""Scenes load in C MuJoCo; registry geometry is current; route totals and clearance hold."""
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from guidefetch.sim import constants as C
+from guidefetch.sim.model import SENSORS, build_mission_model, snapshot_sensor_layout
+from guidefetch.sim.registry import SCENES, REGISTRY_DIR, route_end_xy, scene_geometry, schedule_totals_m
+from guidefetch.sim.routes import check_clearance, segment_rect_distance_m
+from guidefetch.sim.scene_design import design_geometry
+from guidefetch.sim.world import reset_mission_data
+
+
+@pytest.mark.parametrize("scene", SCENES)
+@pytest.mark.parametrize("schedule", ["sequential", "parallel"])
+def test_mission_model_loads_and_steps(scene, schedule):
+    m = build_mission_model(scene, schedule)
+    assert m.opt.timestep == C.TIMESTEP_S
+    d = mujoco.MjData(m)
+    reset_mission_data(m, d, scene, schedule)
+    for _ in range(100):
+        mujoco.mj_step(m, d)
+    assert np.all(np.isfinite(d.qpos))
+    assert d.ncon <= C.NCONMAX_PER_WORLD and d.nefc <= C.NJMAX_PER_WORLD
+    lay = snapshot_sensor_layout(m)
+    assert list(lay) == [n for n, _ in SENSORS]
+    g = scene_geometry(scene)
+    a, _ = lay["object_pos"]
+    op = g["pickup"]["object_pose"]
+    # the cup rests on its support at the registered pose
+    assert d.sensordata[a:a + 3] == pytest.approx([op["x"], op["y"], op["z"]], abs=2e-3)
+    sep_adr, _ = lay["separation"]
+    assert abs(d.sensordata[sep_adr]) < 2e-3
+    groot = d.sensordata[lay["guider_root_pos"][0]:lay["guider_root_pos"][0] + 2]
+    if schedule == "sequential":
+        assert groot == pytest.approx(C.PARKED_XY_M)
+    else:
+        assert groot == pytest.approx([g["starts"]["guider"]["x"], g["starts"]["guider"]["y"]])
+
+
+def test_transported_roots_do_not_collide():
+    m = build_mission_model("home")
+    colliding = {m.geom(i).name for i in range(m.ngeom) if m.geom_contype[i] or m.geom_conaffinity[i]}
+    robot = {n for n in colliding if n.startswith(("guider", "fetcher"))}
+    assert robot == {"fetcher_pad_left", "fetcher_pad_right", "fetcher_finger_left_beam",
+                     "fetcher_finger_right_beam", "fetcher_palm"}
+    assert {"pickup_support", "floor", "object_base"} <= colliding
+    assert not any(o["name"] in colliding for o in scene_geometry("home")["obstacles"])
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_registry_geometry_is_what_the_design_produces(scene):
+    on_disk = json.loads((REGISTRY_DIR / f"{scene}.json").read_text())["geometry"]
+    assert on_disk == json.loads(json.dumps(design_geometry(scene)))
+    assert scene_geometry(scene) == on_disk   # what the sim reads (embedded copy when built)
+
+
+@pytest.mark.parametrize("scene", SCENES)
+@pytest.mark.parametrize("schedule", ["sequential", "parallel"])
+def test_route_totals_within_tolerance(scene, schedule):
+    total = schedule_totals_m(scene_geometry(scene))[schedule]
+    target = C.PAPER_ROUTE_TOTALS_M[scene][schedule]
+    assert abs(total / target - 1) <= C.ROUTE_TOTAL_TOL_REL, (scene, schedule, total, target)
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_routes_keep_clearance_and_connect_stations(scene):
+    g = scene_geometry(scene)
+    assert check_clearance(g) == []
+    r, st = g["routes"], g["starts"]
+    stop = [g["pickup"]["fetcher_stop"]["x"], g["pickup"]["fetcher_stop"]["y"]]
+    fin = {k: [v["x"], v["y"]] for k, v in g["final"]["stops"].items()}
+    assert r["guider.start_final"]["waypoints"][0] == [st["guider"]["x"], st["guider"]["y"]]
+    assert r["guider.start_final"]["waypoints"][-1] == fin["guider"]
+    for name in ("fetcher.start_final", "fetcher.start_pickup"):
+        assert r[name]["waypoints"][0] == [st["fetcher"]["x"], st["fetcher"]["y"]]
+    for name in ("fetcher.start_pickup", "fetcher.final_pickup"):
+        wp = r[name]["waypoints"]
+        assert wp[-1] == stop
+        # the last segment arrives square to the support: heading == stop yaw
+        heading = math.atan2(wp[-1][1] - wp[-2][1], wp[-1][0] - wp[-2][0])
+        assert heading == pytest.approx(g["pickup"]["fetcher_stop"]["yaw"], abs=1e-6)
+    assert r["fetcher.pickup_final"]["waypoints"][0] == stop
+    assert r["fetcher.pickup_final"]["waypoints"][-1] == fin["fetcher"]
+    assert route_end_xy(g).shape == (len(C.ROUTE_NAMES), 2)
+
+
+def test_clearance_check_can_fail():
+    g = json.loads(json.dumps(scene_geometry("home")))
+    wp = g["routes"]["fetcher.start_pickup"]["waypoints"]
+    wall = next(o for o in g["obstacles"] if o["kind"] == "wall")
+    wp.insert(1, wall["center"][:2])      # detour through a wall
+    assert any("fetcher.start_pickup" in v["message"] for v in check_clearance(g))
+    assert segment_rect_distance_m((0, 0), (2, 0), (1, 0.5), (0.2, 0.2)) == pytest.approx(0.3)
+    assert segment_rect_distance_m((0, 0), (2, 0), (1, 0.0), (0.2, 0.2)) == 0.0
+
+
+def test_registry_command_json(capsys):
+    from guidefetch.cli import main
+    assert main(["registry", "--scene", "supermarket", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] and {t["schedule"] for t in out["totals"]} == {"sequential", "parallel"}
+    for r in out["registry"]["geometry"]["routes"].values():
+        assert len(r["waypoints"]) >= 2 and r["length_m"] > 0
