@@ -312,6 +312,7 @@ pub fn registry_json(scene: &str) -> Result<String> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -1,4 +1,5 @@
 //! Compiler: stable ids, nominal levels, same-branch edges only, N robots.
+#![allow(clippy::unwrap_used)]
 use guidefetch_core::compile::{compile, compile_plan_json, CompiledPlan};
 use guidefetch_core::plan::{scripted_plan, Action, Plan, Schedule};
 use guidefetch_core::registry::Registry;

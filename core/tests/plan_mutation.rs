@@ -1,4 +1,5 @@
 //! The 32-mutant validator test of paper §5.2.
+#![allow(clippy::unwrap_used)]
 use guidefetch_core::mutate::{mutant_specs, mutation_test, Edit, CATEGORIES};
 use guidefetch_core::plan::scripted_plan;
 use guidefetch_core::registry::Registry;
