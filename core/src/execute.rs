@@ -782,7 +782,7 @@ impl Executor {
             }
             let xy = [row[field::ROOT_X[r]], row[field::ROOT_X[r] + 1]];
             let last = self.rb_last_xy[rb];
-            let d = (xy[0] - last[0]).hypot(xy[1] - last[1]);
+            let d = gates::planar_distance_m(xy[0], xy[1], last[0], last[1]);
             if d.is_finite() {
                 self.rb_path_m[rb] += d;
                 let route = self.rb_cmd_route[rb];

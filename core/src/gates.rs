@@ -10,7 +10,9 @@ use crate::config::{GateConfig, CONTACT_ON_MIN, ROUTE_COMPLETE_EPS};
 /// Planar distance between a root position and a route's final waypoint.
 #[inline]
 pub fn planar_distance_m(x: f64, y: f64, end_x: f64, end_y: f64) -> f64 {
-    (x - end_x).hypot(y - end_y)
+    // plain sqrt: distances here are metres, far from hypot's overflow range, and it is much faster
+    let (dx, dy) = (x - end_x, y - end_y);
+    (dx * dx + dy * dy).sqrt()
 }
 
 /// Arrival: root xy within `radius_m` of the final waypoint (inclusive). NaN never arrives.
