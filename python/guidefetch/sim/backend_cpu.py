@@ -112,7 +112,8 @@ class CpuBackend:
         start["guider"][self.parked] = np.asarray(C.PARKED_XY_M)
         off["guider"][self.parked] = 0.0
         self.transport = {r: K.RouteTransport(self.routes, start[r], syaw[r], off[r],
-                                              getattr(self.cfg, f"{r}_speed_mps"), self.cfg.turn_blend_m)
+                                              getattr(self.cfg, f"{r}_speed_mps"), self.cfg.turn_blend_m,
+                                              self.cfg.yaw_rate_rps)
                           for r in ("guider", "fetcher")}
         from guidefetch.sim.grasp import GraspConfig
         from guidefetch.sim.robots import stand_height_m
@@ -277,6 +278,7 @@ class CpuBackend:
         if len(idx) == 0:
             return out
         xy, yaw, prog = {}, {}, {}
+        yaw_prev = self.transport["fetcher"].yaw.copy()
         for r, k in (("guider", 0), ("fetcher", 1)):
             before = self.transport[r].xy.copy()
             xy[r], yaw[r], prog[r] = self.transport[r].advance(mode[:, k], route[:, k], ns, self.dt_s)
@@ -297,7 +299,7 @@ class CpuBackend:
         blk = self._control_block(idx, ctrl, self._mpos[idx], self._mquat[idx])
         state, sens = self._rollout(idx, blk)
         # object pose synchronization with the end effector, only after the hold gate passed
-        self._sync(idx, sync[idx], state, sens, yaw["fetcher"][idx, -1])
+        self._sync(idx, sync[idx], state, sens, yaw["fetcher"][idx, -1], yaw_prev[idx])
         self.state[idx] = state[:, -1]
         S, F = ix.sensors, self.fields
         t = self.time_s + self.dt_s * np.arange(1, ns + 1)
@@ -325,9 +327,13 @@ class CpuBackend:
         self.last_snapshot = out
         return out
 
-    def _sync(self, idx, sync, state, sens, root_yaw) -> None:
-        """Kinematically carry the object with the end effector (assisted delivery)."""
-        ix = self.ix
+    def _sync(self, idx, sync, state, sens, root_yaw, yaw_prev) -> None:
+        """Kinematically carry the object with the end effector (assisted delivery).
+
+        The object's pose relative to the end effector (in the fetcher's heading frame) is captured
+        from the last substep before synchronization starts (the end of the passed hold), then
+        imposed at the end of every tick; its velocity is zeroed."""
+        ix, F = self.ix, self.fields
         if self.sync_rel is None:
             self.sync_rel = np.zeros((self.nworld, 3))
             self.sync_q = np.zeros((self.nworld, 4))
@@ -337,18 +343,15 @@ class CpuBackend:
         new = sync & ~self._was_sync[idx]
         if new.any():
             w = idx[new]
-            ee = sens[new, -1, ee_a:ee_a + 3]
-            obj = state[new, -1, q0:q0 + 3]
-            rel = obj - ee
-            self.sync_rel[w, :2] = K_rot(rel[:, :2], -root_yaw[new])
+            prev = self.last_snapshot[w, -1]
+            rel = prev[:, F["object_x"]:F["object_z"] + 1] - prev[:, F["ee_x"]:F["ee_z"] + 1]
+            self.sync_rel[w, :2] = _rot2(rel[:, :2], -yaw_prev[new])
             self.sync_rel[w, 2] = rel[:, 2]
-            inv = K.yaw_to_quat(-root_yaw[new])
-            self.sync_q[w] = _quat_mul(inv, state[new, -1, q0 + 3:q0 + 7])
+            self.sync_q[w] = _quat_mul(K.yaw_to_quat(-yaw_prev[new]), prev[:, F["object_qw"]:F["object_qz"] + 1])
         if sync.any():
             w = idx[sync]
-            ee = sens[sync, -1, ee_a:ee_a + 3]
-            pos = ee.copy()
-            pos[:, :2] += K_rot(self.sync_rel[w, :2], root_yaw[sync])
+            pos = sens[sync, -1, ee_a:ee_a + 3].copy()
+            pos[:, :2] += _rot2(self.sync_rel[w, :2], root_yaw[sync])
             pos[:, 2] += self.sync_rel[w, 2]
             st = state[sync, -1]
             st[:, q0:q0 + 3] = pos
@@ -360,5 +363,3 @@ class CpuBackend:
     def paths_m(self) -> dict[str, np.ndarray]:
         return {}
 
-
-K_rot = _rot2

@@ -36,6 +36,7 @@ class ControllerConfig:
     guider_speed_mps: float = 0.22
     fetcher_speed_mps: float = 0.22
     turn_blend_m: float = 0.25           # heading blends over this distance around a waypoint
+    yaw_rate_rps: float = 0.8            # in-place turn rate when a route starts off-heading
     gait_stride_m: float = 0.30          # distance per full gait cycle
     gait_thigh_amp_rad: float = 0.25
     gait_calf_amp_rad: float = 0.35
@@ -128,7 +129,8 @@ class RouteTransport:
     """
 
     def __init__(self, table: RouteTable, start_xy: np.ndarray, start_yaw: np.ndarray,
-                 offset_xy: np.ndarray, speed_mps: float, blend_m: float):
+                 offset_xy: np.ndarray, speed_mps: float, blend_m: float, yaw_rate_rps: float = 0.8,
+                 turn_tol_rad: float = 0.05):
         n = start_xy.shape[0]
         self.table = table
         self.route = np.full(n, -1, dtype=np.int64)
@@ -138,10 +140,15 @@ class RouteTransport:
         self.yaw = np.asarray(start_yaw, float).copy()
         self.speed = float(speed_mps)
         self.blend = float(blend_m)
+        self.yaw_rate = float(yaw_rate_rps)
+        self.turn_tol = float(turn_tol_rad)
 
     def advance(self, mode: np.ndarray, route: np.ndarray, nsub: int, dt: float):
         """Advance every substep of one tick; return ``xy (nworld,nsub,2)``, ``yaw (nworld,nsub)``,
-        ``progress (nworld,nsub)`` (fraction of the current route, 1.0 when complete or idle)."""
+        ``progress (nworld,nsub)`` (fraction of the current route, 1.0 when complete or idle).
+
+        A robot whose heading differs from the route's by more than ``turn_tol_rad`` first turns in
+        place at ``yaw_rate_rps`` (no instantaneous spins when a route reverses direction)."""
         n = self.xy.shape[0]
         moving = np.isin(mode, MOVING_MODES) & (route >= 0)
         new = moving & (route != self.route)
@@ -152,14 +159,21 @@ class RouteTransport:
         progress = np.ones((n, nsub))
         if moving.any():
             idx = np.nonzero(moving)[0]
-            L = self.table.length_m[idx, self.route[idx]]
-            steps = np.arange(1, nsub + 1) * self.speed * dt
-            s = np.minimum(self.s_m[idx, None] + steps[None, :], L[:, None])
-            pos, hd = self.table.sample(self.route[idx], s, self.blend)
-            xy[idx] = pos + self.offset_xy[idx, None, :]
-            yaw[idx] = hd
-            progress[idx] = s / np.maximum(L[:, None], 1e-12)
-            self.s_m[idx] = s[:, -1]
+            r = self.route[idx]
+            L = self.table.length_m[idx, r]
+            s, cur = self.s_m[idx].copy(), self.yaw[idx].copy()
+            for k in range(nsub):          # substeps (4), not worlds
+                _, hd = self.table.sample(r, s[:, None], self.blend)
+                err = np.angle(np.exp(1j * (hd[:, 0] - cur)))
+                turning = np.abs(err) > self.turn_tol
+                cur = cur + np.clip(err, -self.yaw_rate * dt, self.yaw_rate * dt)
+                s = np.where(turning, s, np.minimum(s + self.speed * dt, L))
+                pos, hd2 = self.table.sample(r, s[:, None], self.blend)
+                cur = np.where(turning, cur, hd2[:, 0])
+                xy[idx, k] = pos[:, 0] + self.offset_xy[idx]
+                yaw[idx, k] = cur
+                progress[idx, k] = s / np.maximum(L, 1e-12)
+            self.s_m[idx] = s
         self.xy = xy[:, -1].copy()
         self.yaw = yaw[:, -1].copy()
         return xy, yaw, progress
