@@ -1,0 +1,47 @@
+"""``guidefetch reproduce``: the paper's episode set (or any subset) as one batched launch."""
+from __future__ import annotations
+
+import json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("reproduce", help="run scenes x seeds x provenance x schedule as one batch, write run records")
+    p.add_argument("--backend", default="cpu", choices=["cpu", "warp"])
+    p.add_argument("--scenes", default="home,supermarket,hospital")
+    p.add_argument("--seeds", default="30", help="count (30), range (3-7) or list (1,4,9)")
+    p.add_argument("--provenance", default="scripted", help="scripted, online or scripted,online")
+    p.add_argument("--schedules", default="sequential,parallel")
+    p.add_argument("--out", required=True, help="run directory (runs/NAME)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    p.add_argument("--threads", type=int, default=None, help="CPU backend threads (default: all cores)")
+    p.add_argument("--gait", default="scripted", help="'scripted' or 'policy:<path.npz>'")
+    p.add_argument("--gates", default=None, help="JSON object overriding gate thresholds")
+    p.add_argument("--endpoint", default=None, help="LLM endpoint for online plans (default: embedded model)")
+    p.add_argument("--model", default=None, help="LLM model name")
+    p.add_argument("--api", default=None, choices=["openai", "ollama"])
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from guidefetch.errors import ConfigError
+    from guidefetch.runs import episode_list
+    from guidefetch.sim.runner import run_batch
+
+    episodes = episode_list(args.scenes, args.seeds, args.provenance, args.schedules)
+    try:
+        gates = json.loads(args.gates) if args.gates else None
+    except ValueError as e:
+        raise ConfigError(f"--gates: expected a JSON object; found {args.gates!r} ({e})") from None
+    llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api)) if v}
+    kw = {"nthread": args.threads, "gait": args.gait} if args.backend == "cpu" else {"gait": args.gait}
+    summary = run_batch(episodes, args.out, backend=args.backend, resume=args.resume, llm_config=llm,
+                        gate_overrides=gates, progress=not args.no_progress, backend_kw=kw)
+    from guidefetch.runs import RecordStore
+
+    recs = [r for r in RecordStore(args.out).read()]
+    summary["success"] = sum(bool(r["success"]) for r in recs)
+    summary["records"] = len(recs)
+    print(json.dumps(summary, indent=None if args.json else 2))
+    return 0
