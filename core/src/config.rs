@@ -148,6 +148,7 @@ pub fn gate_config_json() -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -546,7 +546,7 @@ impl Executor {
         // route) is fixed before execution
         let mut route = vec![-1i32; n];
         if order.len() == n && violations.len() == before {
-            for r in 0..NROBOT {
+            for (r, robot_name) in ROBOTS.iter().enumerate() {
                 let mut station = Station::Start;
                 let mut prev: Option<usize> = None;
                 for &i in order.iter().filter(|&&i| robot[i] == r) {
@@ -557,7 +557,7 @@ impl Executor {
                                 "execute.robot_order",
                                 at(format!(
                                     "expected to depend (transitively) on {:?}, the previous action of the {}, found no such dependency",
-                                    plan.actions[p].id, ROBOTS[r]
+                                    plan.actions[p].id, robot_name
                                 )),
                             ));
                         }
@@ -590,8 +590,7 @@ impl Executor {
                             None => violations.push(Violation::new(
                                 "execute.route",
                                 at(format!(
-                                    "expected a registered route for the {} from {station:?} to {to:?}, found none",
-                                    ROBOTS[r]
+                                    "expected a registered route for the {robot_name} from {station:?} to {to:?}, found none"
                                 )),
                             )),
                         }
@@ -1241,6 +1240,7 @@ pub struct WorldResult {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -1319,5 +1319,66 @@ mod tests {
         assert_eq!(r.actions[0].start_s, Some(0.0));
         assert_eq!(r.actions[1].start_s, Some(0.0));
         assert_eq!(r.actions[2].state, ActionState::Pending);
+    }
+
+    /// A row with both robots at their route ends and progress 1 (as a stale snapshot would show).
+    fn arrived_row(t: f64) -> [f64; NFIELD] {
+        let mut row = [0.0; NFIELD];
+        row[field::TIME_S] = t;
+        row[field::ROOT_X[0]] = 5.0; // guider at route 0 end (5, 0)
+        row[field::ROOT_X[1]] = 2.0; // fetcher at route 3 end (2, 3)
+        row[field::ROOT_X[1] + 1] = 3.0;
+        row[field::ROUTE_PROGRESS[0]] = 1.0;
+        row[field::ROUTE_PROGRESS[1]] = 1.0;
+        row[field::OBJECT_QW] = 1.0;
+        row
+    }
+
+    #[test]
+    fn predicates_wait_for_substeps_simulated_under_the_new_mode() {
+        let mut ex = Executor::new(&[spec(PAR, "parallel")], GateConfig::default(), &ends(1), 0.005).expect("ok");
+        // first snapshot: already "arrived", but it was not simulated under NAVIGATE/MOVE
+        let snap: Vec<f64> = (0..4).flat_map(|k| arrived_row(k as f64 * 0.005)).collect();
+        ex.step(&snap, [1, 4, NFIELD]).expect("step");
+        let r = &ex.results()[0];
+        assert_eq!(r.actions[0].state, ActionState::Running);
+        assert_eq!(r.actions[1].state, ActionState::Running);
+        // next snapshot: the first substep under the commands completes both, timestamped there
+        let snap: Vec<f64> = (4..8).flat_map(|k| arrived_row(k as f64 * 0.005)).collect();
+        let c = ex.step(&snap, [1, 4, NFIELD]).expect("step").clone();
+        let r = &ex.results()[0];
+        assert_eq!(r.actions[0].end_s, Some(0.020));
+        assert_eq!(r.actions[1].end_s, Some(0.020));
+        // grasp released at the same substep; guider done
+        assert_eq!(r.actions[2].start_s, Some(0.020));
+        assert_eq!(c.mode, vec![Mode::Done as i32, Mode::Stage as i32]);
+        assert_eq!(c.route, vec![-1, -1]);
+        assert!((c.mode_elapsed_s[1] - 0.015).abs() < 1e-12);
+        // a time that does not advance is rejected without touching state
+        let e = ex.step(&snap, [1, 4, NFIELD]).unwrap_err();
+        assert!(matches!(e, Error::Shape(_)), "{e}");
+    }
+
+    #[test]
+    fn episode_timeout_fails_without_makespan() {
+        let cfg = GateConfig { episode_timeout_s: 0.05, ..GateConfig::default() };
+        let mut ex = Executor::new(&[spec(PAR, "parallel")], cfg, &ends(1), 0.005).expect("ok");
+        let mut k = 0;
+        while !ex.done() {
+            let mut row = [0.0; NFIELD];
+            row[field::TIME_S] = k as f64 * 0.005;
+            row[field::OBJECT_QW] = 1.0;
+            ex.step(&row, [1, 1, NFIELD]).expect("step");
+            k += 1;
+            assert!(k < 100);
+        }
+        let r = &ex.results()[0];
+        assert_eq!(r.first_failed_gate.as_deref(), Some("episode.timeout"));
+        assert!(r.failed_action.is_none() && r.makespan_s.is_none() && !r.success);
+        assert!((r.sim_time_s - 0.05).abs() < 1e-9);
+        // interrupted actions stay running with no end time; the world is frozen
+        assert_eq!(r.actions[0].state, ActionState::Running);
+        assert!(r.actions[0].end_s.is_none());
+        assert_eq!(ex.commands().mode, vec![Mode::Done as i32; 2]);
     }
 }

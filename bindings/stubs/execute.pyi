@@ -1,0 +1,80 @@
+# --- execution: gate config, batched executor, IK (bindings/src/{execute,ik}.rs)
+# Arrays are numpy, leading dimension nworld, float64 C-contiguous on the way in (read in place).
+# Errors: ShapeError (array shape/dtype/contiguity, list lengths), ConfigError (gate config),
+# PlanValidationError (compiled plan the executor cannot run; rules execute.*).
+import numpy as np
+import numpy.typing as npt
+
+SNAPSHOT_FIELDS: list[str]
+"""Snapshot column names in order (time_s, guider_x, ..., grasp_ref_z); index by name."""
+
+NFIELD: int
+"""len(SNAPSHOT_FIELDS) == 23."""
+
+ROUTES: list[str]
+"""Route names by route id: guider.start_final, fetcher.start_final, fetcher.final_pickup,
+fetcher.start_pickup, fetcher.pickup_final."""
+
+NROUTE: int
+"""len(ROUTES) == 5."""
+
+ROBOTS: list[str]
+"""Robot names by column of the mode/route command arrays: guider, fetcher."""
+
+MODES: dict[str, int]
+"""Mode name -> command code: IDLE 0, NAVIGATE 1, MOVE 2, STAGE 3, APPROACH 4, CLOSE 5, LIFT 6,
+HOLD 7, CARRY 8, PARKED 9, DONE 10."""
+
+def gate_config_json() -> str:
+    """Default gate thresholds, grasp phase durations and timeouts as JSON (units in the names)."""
+
+class Executor:
+    """Batched branch state machines over nworld worlds (docs/ARCHITECTURE.md, "Executor contract")."""
+
+    def __init__(
+        self,
+        plans_json: list[str],
+        schedules: list[str],
+        pickup_ids: list[str],
+        final_ids: list[str],
+        object_ids: list[str],
+        config_json: str,
+        route_end_xy: npt.NDArray[np.float64],
+        dt_s: float,
+    ) -> None:
+        """plans_json: compile_plan output per world, "" = plan-invalid (never simulated);
+        schedules: "sequential" | "parallel"; pickup/final/object ids: the scene's registered ids;
+        config_json: a (partial) gate config, "{}" = defaults; route_end_xy: (nworld, NROUTE, 2)
+        final waypoint per route (NaN if absent); dt_s: physics timestep."""
+
+    def step(self, snapshot: npt.NDArray[np.float64]) -> dict[str, np.ndarray]:
+        """Advance over one snapshot (nworld, nsub, NFIELD) of every physics substep of a tick.
+        Returns {"mode": (nworld, 2) int32, "route": (nworld, 2) int32,
+        "mode_elapsed_s": (nworld, 2) float64, "active": (nworld,) bool, "sync_object": (nworld,) bool}."""
+
+    def commands(self) -> dict[str, np.ndarray]:
+        """The current commands (same dict as step returns; before the first step: IDLE/PARKED)."""
+
+    def done(self) -> bool:
+        """True when no world is active."""
+
+    def results_json(self) -> list[str]:
+        """One JSON object per world: world, schedule, actions [{id, step, robot, skill, target, state,
+        start_s, end_s}], terminal {b_visit..b_delivery}, success, first_failed_gate, failed_action,
+        failed_checks, makespan_s (null unless success), sim_time_s, active, lift {...} | null,
+        hold_frames, paths_m {guider, fetcher, total}, segments_m {route: m | null},
+        mode_transitions [{robot, mode, route, time_s}]."""
+
+    def config_json(self) -> str:
+        """The validated gate config in force (all fields), as JSON."""
+
+    @property
+    def nworld(self) -> int: ...
+    @property
+    def dt_s(self) -> float: ...
+
+def ik_dls_step(
+    jac: npt.NDArray[np.float64], err: npt.NDArray[np.float64], damping: float
+) -> npt.NDArray[np.float64]:
+    """Damped least squares per world: dq = J^T (J J^T + damping^2 I)^-1 err.
+    jac (nworld, m, nv), err (nworld, m) float64 with m = 6 or 3; returns dq (nworld, nv)."""
