@@ -111,8 +111,9 @@ class CpuBackend:
         off = {r: np.array([w.perturbation[f"{r}_start_offset_m"][:2] for w in worlds]) for r in ("guider", "fetcher")}
         start["guider"][self.parked] = np.asarray(C.PARKED_XY_M)
         off["guider"][self.parked] = 0.0
-        self.transport = {r: K.RouteTransport(self.routes, start[r], syaw[r], off[r],
-                                              getattr(self.cfg, f"{r}_speed_mps"), self.cfg.turn_blend_m,
+        speed = {"guider": 0.0 if self.cfg.fault_guider_blocked else self.cfg.guider_speed_mps,
+                 "fetcher": self.cfg.fetcher_speed_mps}
+        self.transport = {r: K.RouteTransport(self.routes, start[r], syaw[r], off[r], speed[r], self.cfg.turn_blend_m,
                                               self.cfg.yaw_rate_rps)
                           for r in ("guider", "fetcher")}
         from guidefetch.sim.grasp import GraspConfig
@@ -166,6 +167,12 @@ class CpuBackend:
         from guidefetch.sim.world import apply_perturbation_to_model
 
         apply_perturbation_to_model(m, p)
+        scale = float(self.cfg.fault_object_mass_scale)
+        if scale != 1.0:
+            b = self.ix.obj_body
+            m.body_mass[b] *= scale
+            m.body_inertia[b] *= scale
+            mujoco.mj_setConst(m, mujoco.MjData(m))
 
     def _place(self, m, d, i, w: WorldSpec) -> None:
         from guidefetch.sim.world import reset_mission_data
@@ -261,6 +268,8 @@ class CpuBackend:
         u = u * u * (3 - 2 * u)
         g[sel] = C.GRIPPER_OPEN_M + u * (closed - C.GRIPPER_OPEN_M)
         g[np.isin(mode, (K.LIFT, K.HOLD, K.CARRY, K.DONE))] = closed
+        if self.cfg.fault_gripper_never_closes:
+            g[:] = C.GRIPPER_OPEN_M
         return q, g
 
     def set_executor_config(self, gate_cfg: dict) -> None:

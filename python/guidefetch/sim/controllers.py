@@ -42,6 +42,10 @@ class ControllerConfig:
     gait_calf_amp_rad: float = 0.35
     control_substeps: int = 4            # physics substeps per control tick (200 Hz / 4 = 50 Hz)
     stabilization_s: float = 0.5         # settle before the mission clock starts
+    # Fault injection for tests and robustness studies (all off in the paper configuration):
+    fault_gripper_never_closes: bool = False   # finger targets stay open
+    fault_object_mass_scale: float = 1.0       # multiplies the perturbed object mass and inertia
+    fault_guider_blocked: bool = False         # the guider's transport never advances
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
