@@ -1,0 +1,102 @@
+"""``guidefetch plan``: the scripted reference, online plans against a loopback server, exit codes."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from fake_llm_server import FakeLLMServer, free_port
+from guidefetch import _core
+from guidefetch.cli import main
+
+PAR = _core.scripted_plan_json("home", "parallel")
+
+
+@pytest.fixture(autouse=True)
+def no_llm_env(monkeypatch):
+    for k in ("GUIDEFETCH_LLM_ENDPOINT", "GUIDEFETCH_LLM_MODEL", "GUIDEFETCH_LLM_API"):
+        monkeypatch.delenv(k, raising=False)
+
+
+@pytest.mark.parametrize("scene", ["home", "supermarket", "hospital"])
+@pytest.mark.parametrize("schedule", ["sequential", "parallel"])
+def test_scripted_prints_the_reference_plan(scene, schedule, capsys):
+    assert main(["plan", "--scripted", "--scene", scene, "--schedule", schedule, "--json"]) == 0
+    out = capsys.readouterr().out
+    assert out.strip() == _core.scripted_plan_json(scene, schedule)
+    assert len(json.loads(out)["actions"]) == 4
+
+
+def test_scripted_unknown_scene_exits_1(capsys):
+    assert main(["plan", "--scripted", "--scene", "moon", "--schedule", "parallel", "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] is False and "moon" in json.dumps(out["errors"])
+
+
+def test_bad_schedule_is_a_command_line_error():
+    with pytest.raises(SystemExit) as ei:
+        main(["plan", "--scripted", "--scene", "home", "--schedule", "both"])
+    assert ei.value.code == 2
+
+
+@pytest.mark.parametrize("api", ["openai", "ollama"])
+def test_online_plan_json_record(api, capsys):
+    with FakeLLMServer([{"content": "```json\n" + PAR + "\n```"}]) as srv:
+        rc = main(["plan", "--scene", "home", "--schedule", "parallel", "--seed", "5", "--endpoint",
+                   srv.url(api), "--model", "frob/qwen3.5-instruct:4b", "--api", api, "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] and out["accepted"] and out["agreement_with_scripted"] is True
+    assert out["episode_id"] == "home-s05-online-parallel" and out["provenance"] == "online"
+    assert out["validation"] == {"accepted": True, "errors": []}
+    assert out["raw"].startswith("```json") and out["normalized"] == json.loads(PAR)
+    llm = out["llm"]
+    assert llm["client"] == api and llm["template_id"] == 1 and llm["model"] == "frob/qwen3.5-instruct:4b"
+    assert llm["attempts"][0]["outcome"] == "accepted"
+
+
+def test_env_configures_the_endpoint_and_instruction_flag(monkeypatch, capsys):
+    with FakeLLMServer([{"content": PAR}]) as srv:
+        monkeypatch.setenv("GUIDEFETCH_LLM_ENDPOINT", srv.ollama_url)
+        monkeypatch.setenv("GUIDEFETCH_LLM_MODEL", "qwen-test")
+        monkeypatch.setenv("GUIDEFETCH_LLM_API", "ollama")
+        rc = main(["plan", "--scene", "home", "--schedule", "parallel", "--instruction", "Fetch my cup.", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert srv.requests[0]["path"] == "/api/chat" and srv.requests[0]["body"]["model"] == "qwen-test"
+    assert "Instruction: Fetch my cup." in out["llm"]["prompt"] and out["llm"]["template_id"] is None
+
+
+def test_invalid_plan_exits_0_unless_required_valid(capsys):
+    with FakeLLMServer([{"content": "I cannot help with that."}]) as srv:
+        args = ["plan", "--scene", "home", "--schedule", "parallel", "--endpoint", srv.openai_url,
+                "--model", "m", "--max-attempts", "2", "--json"]
+        assert main(args) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["accepted"] is False and out["first_failed_gate"] == "plan.invalid"
+        assert [a["outcome"] for a in out["llm"]["attempts"]] == ["rejected", "rejected"]
+        assert out["validation"]["errors"][0]["rule"].startswith("parse.")
+        assert main(args + ["--require-valid"]) == 1
+        assert json.loads(capsys.readouterr().out)["accepted"] is False  # record still printed
+
+
+def test_unreachable_server_still_produces_a_record(capsys):
+    rc = main(["plan", "--scene", "home", "--schedule", "sequential", "--endpoint",
+               f"http://127.0.0.1:{free_port()}", "--model", "m", "--timeout-s", "1", "--deadline-s", "3", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["llm"]["attempts"][0]["outcome"] == "error" and not out["accepted"]
+
+
+def test_api_without_endpoint_is_a_config_error(capsys):
+    assert main(["plan", "--scene", "home", "--schedule", "parallel", "--api", "ollama", "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] is False and "needs an endpoint" in out["errors"][0]["message"]
+
+
+def test_human_output(capsys):
+    with FakeLLMServer([{"content": PAR}]) as srv:
+        assert main(["plan", "--scene", "home", "--schedule", "parallel", "--endpoint", srv.openai_url,
+                     "--model", "m"]) == 0
+    text = capsys.readouterr().out
+    assert "ACCEPTED" in text and "attempt 1: accepted" in text and "agreement with scripted: True" in text
