@@ -1,0 +1,113 @@
+"""``guidefetch render``: an offscreen video of one recorded episode.
+
+The episode is re-executed deterministically on the CPU backend from its run record (same plan,
+perturbation and configuration), frames are rendered offscreen with MuJoCo (``MUJOCO_GL=egl``
+by default; ``osmesa`` also works) and written as MP4 (imageio-ffmpeg). The re-run's verdict is
+compared with the record's and a mismatch is reported.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("render", help="offscreen video of one episode of a run")
+    p.add_argument("--run", required=True, help="run directory (runs/NAME)")
+    p.add_argument("--episode", required=True, help="episode id, e.g. home-s00-scripted-parallel")
+    p.add_argument("--out", required=True, help="output .mp4 (or .gif)")
+    p.add_argument("--fps", type=int, default=25)
+    p.add_argument("--speed", type=float, default=4.0, help="simulated seconds per video second")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--max-seconds", type=float, default=None, help="stop after this much simulated time")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from guidefetch.errors import ConfigError
+    from guidefetch.runs import RecordStore
+
+    recs = {r["episode_id"]: r for r in RecordStore(args.run).read()}
+    if args.episode not in recs:
+        some = ", ".join(sorted(recs)[:6])
+        raise ConfigError(f"--episode: {args.episode!r} not in {args.run}/records.jsonl (have e.g. {some})")
+    rec = recs[args.episode]
+    if rec["plan"]["normalized"] is None:
+        raise ConfigError(f"{args.episode} is plan-invalid (never simulated): nothing to render")
+    frames, verdict = render_episode(rec, args)
+    import imageio.v2 as imageio
+
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimwrite(out, frames, fps=args.fps, **({"macro_block_size": 1} if out.suffix == ".mp4" else {}))
+    same = verdict == (rec["success"], rec["first_failed_gate"])
+    print(json.dumps({"out": str(out), "frames": len(frames), "rerun_success": verdict[0],
+                      "rerun_first_failed_gate": verdict[1], "matches_record": same}))
+    if not same:
+        print(f"warning: re-run verdict {verdict} differs from the record's "
+              f"({rec['success']}, {rec['first_failed_gate']})", file=sys.stderr)
+    return 0
+
+
+def render_episode(rec: dict, args):
+    import guidefetch.sim  # noqa: F401  (selects the offscreen GL backend before mujoco loads)
+    import mujoco
+    import numpy as np
+
+    from guidefetch import _core
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_cpu import SPEC_STATE, CpuBackend
+    from guidefetch.sim.controllers import ControllerConfig
+    from guidefetch.sim.runner import registry_ids
+
+    cfg = rec["config"]
+    ctrl = ControllerConfig(**{k: v for k, v in cfg["controller"].items() if k in ControllerConfig.__dataclass_fields__})
+    w = WorldSpec(rec["scene"], rec["schedule"], rec["perturbation"])
+    be = CpuBackend([w], controller=ctrl, nthread=1)
+    be.set_executor_config(cfg["gates"])
+    ids = registry_ids(rec["scene"])
+    compiled = _core.compile_plan(json.dumps(rec["plan"]["normalized"]), rec["schedule"])
+    ex = _core.Executor([compiled], [rec["schedule"]], [ids["pickup"]], [ids["final"]], [ids["object"]],
+                        json.dumps(cfg["gates"]), np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    be.stabilize()
+    m = be.models[0]
+    d = mujoco.MjData(m)
+    renderer = mujoco.Renderer(m, height=args.height, width=args.width)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.distance, cam.elevation, cam.azimuth = 3.5, -60.0, 135.0
+    tick_s = be.dt_s * be.nsub
+    every = max(1, int(round(args.speed / args.fps / tick_s)))
+    frames, t, k = [], 0.0, 0
+    commands = ex.commands()
+    look = np.zeros(3)
+    while not ex.done():
+        be.tick(commands)
+        commands = ex.step(be.last_snapshot)
+        k += 1
+        if k % every == 0:
+            mujoco.mj_setState(m, d, be.state[0], SPEC_STATE)
+            d.mocap_pos[:] = be._mpos[0, -1]
+            d.mocap_quat[:] = be._mquat[0, -1]
+            mujoco.mj_forward(m, d)
+            # follow the midpoint of the active robots, smoothed
+            pts = [d.xpos[m.body("fetcher_root").id]]
+            if rec["schedule"] == "parallel":
+                pts.append(d.xpos[m.body("guider_root").id])
+            target = np.mean(pts, axis=0)
+            look = target if not frames else 0.9 * look + 0.1 * target
+            spread = float(np.ptp(np.array(pts)[:, :2], axis=0).max()) if len(pts) > 1 else 0.0
+            cam.lookat[:] = look
+            cam.distance = 3.0 + 0.8 * spread
+            renderer.update_scene(d, cam)
+            frames.append(renderer.render().copy())
+        t = be.time_s
+        if args.max_seconds is not None and t >= args.max_seconds:
+            break
+    res = json.loads(ex.results_json()[0])
+    renderer.close()
+    return frames, (bool(res["success"]), res["first_failed_gate"])
