@@ -51,7 +51,7 @@ def test_online_plan_json_record(api, capsys):
     assert out["validation"] == {"accepted": True, "errors": []}
     assert out["raw"].startswith("```json") and out["normalized"] == json.loads(PAR)
     llm = out["llm"]
-    assert llm["client"] == api and llm["template_id"] == 1 and llm["model"] == "frob/qwen3.5-instruct:4b"
+    assert llm["client"] == api and llm["template_id"] == "t1" and llm["model"] == "frob/qwen3.5-instruct:4b"
     assert llm["attempts"][0]["outcome"] == "accepted"
 
 
@@ -64,7 +64,7 @@ def test_env_configures_the_endpoint_and_instruction_flag(monkeypatch, capsys):
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert srv.requests[0]["path"] == "/api/chat" and srv.requests[0]["body"]["model"] == "qwen-test"
-    assert "Instruction: Fetch my cup." in out["llm"]["prompt"] and out["llm"]["template_id"] is None
+    assert "Instruction: Fetch my cup." in out["llm"]["prompt"] and out["llm"]["template_id"] == "custom"
 
 
 def test_invalid_plan_exits_0_unless_required_valid(capsys):

@@ -9,7 +9,7 @@ from guidefetch import _core
 from guidefetch.errors import ConfigError
 from guidefetch.llm.prompts import SKILLS, build_prompt, reask_message, scene_view
 from guidefetch.llm.schema import N_LEVELS, plan_json_schema
-from guidefetch.llm.templates import PARAPHRASE_ID_BASE, PARAPHRASES, TEMPLATES
+from guidefetch.llm.templates import PARAPHRASES, TEMPLATES
 
 SCENES = tuple(_core.scenes())
 SCHEDULES = ("sequential", "parallel")
@@ -52,7 +52,7 @@ def test_four_distinct_templates_rotated_by_seed(schedule):
     assert len(TEMPLATES[schedule]) == 4 and len(set(TEMPLATES[schedule])) == 4
     texts = [build_prompt("home", schedule, seed).instruction for seed in range(8)]
     assert texts[:4] == texts[4:] and len(set(texts[:4])) == 4
-    assert [build_prompt("home", schedule, s).template_id for s in range(8)] == [0, 1, 2, 3, 0, 1, 2, 3]
+    assert [build_prompt("home", schedule, s).template_id for s in range(8)] == ["t0", "t1", "t2", "t3"] * 2
 
 
 @pytest.mark.parametrize("schedule", SCHEDULES)
@@ -66,7 +66,7 @@ def test_every_wording_names_the_subgoals(schedule):
         assert "fetcher" in text or "fetch robot" in text
     for k, _ in enumerate(PARAPHRASES[schedule]):
         p = build_prompt("supermarket", schedule, paraphrase=k)
-        assert p.template_id == PARAPHRASE_ID_BASE + k
+        assert p.template_id == f"p{k}"
         assert p.instruction not in {build_prompt("supermarket", schedule, s).instruction for s in range(4)}
         for ident in view.targets:
             assert ident.replace("_", " ") in p.instruction
@@ -93,7 +93,7 @@ def test_prompt_lists_robots_skills_targets_schedule_and_format(scene, schedule)
 
 def test_free_text_instruction_and_bad_wording_choices():
     p = build_prompt("home", "parallel", 2, instruction="  Bring the mug to the sofa, both robots go.  ")
-    assert p.template_id is None and p.instruction == "Bring the mug to the sofa, both robots go."
+    assert p.template_id == "custom" and p.instruction == "Bring the mug to the sofa, both robots go."
     assert "Instruction: Bring the mug to the sofa, both robots go." in p.text
     with pytest.raises(ConfigError, match="paraphrase: expected 0..2"):
         build_prompt("home", "parallel", paraphrase=7)

@@ -66,7 +66,7 @@ def test_prose_and_code_fences_around_json_are_accepted(api):
     assert canonical_json(out.normalized) == canonical_json(json.loads(PAR))
     assert out.levels == [["a1-guider-navigate", "a2-fetcher-move"], ["a3-fetcher-grasp"], ["a4-fetcher-carry"]]
     assert json.loads(out.compiled)["levels"] == out.levels
-    assert out.llm["template_id"] == 6 % 4 and out.llm["client"] == api
+    assert out.llm["template_id"] == "t2" and out.llm["client"] == api
     assert out.llm["model"] == "frob/qwen3.5-instruct:4b" and out.llm["endpoint"] == srv.url(api)
     check_record_shape(out)
 
@@ -202,8 +202,41 @@ def test_instantiate_online_plans_runs_concurrently_and_keeps_order(api):
         assert srv.wait_idle() == 0
     assert [(o.scene, o.seed, o.schedule) for o in outs] == episodes
     assert all(o.accepted and o.agreement_with_scripted for o in outs)
-    assert [o.llm["template_id"] for o in outs] == [s % 4 for _, s, _ in episodes]
+    assert [o.llm["template_id"] for o in outs] == [f"t{s % 4}" for _, s, _ in episodes]
     assert [o.episode_id for o in outs][:2] == ["home-s00-online-sequential", "home-s00-online-parallel"]
     assert len(srv.requests) == len(episodes)
     assert srv.max_open_connections >= 2, "requests were not concurrent"
     assert len({o.llm["prompt_sha256"] for o in outs}) == len(episodes)  # wording/scene/schedule differ
+
+
+def _record_with(out) -> dict:
+    """A run record of an online episode carrying this outcome's plan and llm sections."""
+    perturb = pytest.importorskip("guidefetch.sim.perturb")
+    segments = ("fetcher.start_final", "fetcher.final_pickup", "fetcher.start_pickup", "fetcher.pickup_final",
+                "guider.start_final")
+    return {
+        "schema_version": _core.RECORD_SCHEMA_VERSION, "episode_id": out.episode_id, "scene": out.scene,
+        "seed": out.seed, "provenance": "online", "schedule": out.schedule, "backend": "cpu",
+        "plan": out.plan_record(), "llm": out.llm, "perturbation": perturb.perturbation(out.scene, out.seed),
+        "config": {"gates": json.loads(_core.gate_config_json()), "controller": {}, "sim": {"dt_s": 0.005}},
+        "actions": [], "terminal": {k: False for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain",
+                                                       "b_delivery")},
+        "success": False, "first_failed_gate": out.first_failed_gate or "episode.timeout", "failed_checks": [],
+        "makespan_s": None, "sim_time_s": 0.0, "lift": None,
+        "paths_m": {"guider": None, "fetcher": 0.0, "total": 0.0}, "segments_m": {k: None for k in segments},
+        "timings": {"wall_s": 0.0, "plan_s": out.plan_s}, "code_version": "test",
+    }
+
+
+def test_llm_and_plan_sections_pass_the_record_schema():
+    extra = PAR[:-1] + ', "why": 1}'
+    with FakeLLMServer([{"status": 500}, {"content": extra}, {"content": PAR[:30], "finish_reason": "length",
+                                                              "completion_tokens": 512}, {"content": PAR}]) as srv:
+        ok = instantiate_plan("home", 3, "parallel", cfg(srv, "openai", max_attempts=3))
+    assert outcomes(ok) == ["rejected", "truncated", "accepted"]
+    bad = instantiate_plan("home", 3, "parallel", cfg(srv, "openai", max_retries=0))  # server gone: error
+    assert outcomes(bad) == ["error"]
+    for out in (ok, bad):
+        rec = _record_with(out)
+        back = json.loads(_core.check_record(json.dumps(rec)))
+        assert back["llm"] == json.loads(json.dumps(out.llm)) and back["plan"]["agreement_with_scripted"] is out.accepted

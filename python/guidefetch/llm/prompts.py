@@ -17,7 +17,8 @@ from functools import lru_cache
 
 from guidefetch import SCHEDULES
 from guidefetch.errors import ConfigError, RegistryError
-from guidefetch.llm.templates import N_TEMPLATES, PARAPHRASE_ID_BASE, PARAPHRASES, TEMPLATES
+from guidefetch.llm.templates import (CUSTOM_TEMPLATE_ID, N_TEMPLATES, PARAPHRASES, TEMPLATES, paraphrase_id,
+                                       template_id)
 
 # fixed order of the mission vocabulary (paper §3)
 SKILLS = ("navigate", "move", "grasp", "carry")
@@ -102,22 +103,22 @@ def _readable(ident: str) -> str:
 
 
 def instruction_for(view: SceneView, schedule: str, seed: int = 0, instruction: str | None = None,
-                    paraphrase: int | None = None) -> tuple[str, int | None]:
-    """(instruction text, template_id). template_id is None for free text."""
+                    paraphrase: int | None = None) -> tuple[str, str]:
+    """(instruction text, template_id): ``t{seed % 4}``, ``p{K}`` or ``custom``."""
     _check_schedule(schedule)
     if instruction is not None:
         if not instruction.strip():
             raise ConfigError("instruction: expected non-empty text, found an empty string")
-        return instruction.strip(), None
+        return instruction.strip(), CUSTOM_TEMPLATE_ID
     fill = dict(final=_readable(view.final), pickup=_readable(view.pickup), object=_readable(view.object))
     if paraphrase is not None:
         table = PARAPHRASES[schedule]
         if not 0 <= paraphrase < len(table):
             raise ConfigError(f"paraphrase: expected 0..{len(table) - 1} for schedule {schedule!r}, "
                               f"found {paraphrase}")
-        return table[paraphrase].format(**fill), PARAPHRASE_ID_BASE + paraphrase
-    template_id = seed % N_TEMPLATES
-    return TEMPLATES[schedule][template_id].format(**fill), template_id
+        return table[paraphrase].format(**fill), paraphrase_id(paraphrase)
+    k = seed % N_TEMPLATES
+    return TEMPLATES[schedule][k].format(**fill), template_id(k)
 
 
 def _check_schedule(schedule: str) -> None:
@@ -157,7 +158,7 @@ def render_user_message(view: SceneView, schedule: str, instruction: str) -> str
 class Prompt:
     scene: str
     schedule: str
-    template_id: int | None
+    template_id: str  # t0..t3, p0.., custom
     instruction: str
     messages: tuple[dict, ...]  # chat messages of the first request
 
@@ -174,12 +175,12 @@ class Prompt:
 def build_prompt(scene: str, schedule: str, seed: int = 0, instruction: str | None = None,
                  paraphrase: int | None = None) -> Prompt:
     view = scene_view(scene)
-    text, template_id = instruction_for(view, schedule, seed, instruction, paraphrase)
+    text, tid = instruction_for(view, schedule, seed, instruction, paraphrase)
     messages = (
         {"role": "system", "content": SYSTEM_MESSAGE},
         {"role": "user", "content": render_user_message(view, schedule, text)},
     )
-    return Prompt(scene=scene, schedule=schedule, template_id=template_id, instruction=text, messages=messages)
+    return Prompt(scene=scene, schedule=schedule, template_id=tid, instruction=text, messages=messages)
 
 
 def reask_message(errors: list[dict]) -> str:

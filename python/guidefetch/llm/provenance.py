@@ -191,13 +191,18 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
     )
 
 
-def instantiate_online_plans(episodes, client_config: ClientConfig, max_workers: int = 4,
+def instantiate_online_plans(episodes, client_config: ClientConfig | dict, max_workers: int = 4,
                              progress: bool = True) -> list[PlanOutcome]:
     """One fresh online plan per ``(scene, seed, schedule)``, in input order.
+
+    ``client_config`` is a :class:`ClientConfig` or a dict of its fields (resolved like the CLI:
+    missing endpoint/model/api come from the environment; no endpoint means the embedded model).
 
     HTTP requests run concurrently on ``max_workers`` threads; the embedded model is one shared
     instance, so its plans run one at a time (each plan's deadline starts when its turn comes).
     """
+    if isinstance(client_config, dict):
+        client_config = ClientConfig.resolve(**client_config)
     episodes = [tuple(e) for e in episodes]
     if not episodes:
         return []

@@ -2,8 +2,11 @@
 
 The four templates of one schedule are semantically equivalent (paper §5.2): same robots, same
 subgoals, same order; only the wording changes. Template ``seed % 4`` is used for a seed and is
-recorded as ``template_id`` 0..3. The held-out paraphrases are never used by the runner; the CLI
-selects one with ``--paraphrase K`` (recorded as ``template_id`` ``PARAPHRASE_ID_BASE + K``).
+recorded as ``template_id`` ``t{seed % 4}``. The held-out paraphrases are never used by the runner;
+the CLI selects one with ``--paraphrase K`` (recorded as ``p{K}``).
+
+Template ids are strings (the run record's ``template_id``): ``t0``..``t3`` for the rotated
+templates, ``p0``.. for held-out paraphrases, ``custom`` for free text given with ``--instruction``.
 
 Placeholders: ``{final}`` final station, ``{pickup}`` pickup station, ``{object}`` task object,
 each filled with the readable form of the registered id (``sofa_seat`` → "sofa seat").
@@ -11,8 +14,15 @@ each filled with the readable form of the registered id (``sofa_seat`` → "sofa
 from __future__ import annotations
 
 N_TEMPLATES = 4
-# template ids of held-out paraphrases start here so one integer field names every wording
-PARAPHRASE_ID_BASE = 100
+CUSTOM_TEMPLATE_ID = "custom"
+
+
+def template_id(k: int) -> str:
+    return f"t{k}"
+
+
+def paraphrase_id(k: int) -> str:
+    return f"p{k}"
 
 TEMPLATES: dict[str, tuple[str, ...]] = {
     "parallel": (
