@@ -1,0 +1,446 @@
+"""GPU backend: every world of the batch in ONE mujoco_warp model/data pair, controllers as warp
+kernels, ``nsub`` physics substeps per control tick replayed as one CUDA graph.
+
+Scenes share one batch (measured choice, docs/GPU.md): the three mission models differ
+physically only in the pickup support's pose and size (the floor is an infinite plane; walls,
+furniture and the seat are visual-only geoms that never collide, paper 5.1). Stripping those visual
+geoms gives three models with identical structure, so one shared model serves every world and the
+scene-specific geometry goes, like the per-world perturbations (object mass/inertia, contact
+friction), into batched model fields with a leading ``nworld`` dimension
+(``put_model(batch_sizes=...)``). :func:`shared_mission_model` checks that claim field by field
+and refuses to run if any other physical field differs. One model means one graph launch per tick
+instead of one per scene.
+
+One control tick (``tick``)::
+
+    host: pack executor commands -> pinned (nworld, 8) float64  --H2D-->  device
+    graph: control_tick (transport, gait, arm, sync capture)
+           nsub x [apply_substep (mocap | frozen hold), mjw.step, write_snapshot row k]
+           tick_end (object sync, frozen rows), advance_clock
+    device snapshot (nworld, nsub, NFIELD) float64  --D2H-->  pinned numpy view -> executor
+
+Finished worlds (``active`` False) are held at their final state by ``apply_substep`` and skipped
+by every controller/snapshot kernel; their rows repeat the last values (as on the CPU).
+Sequential worlds park the guider far outside the scene (its geoms never collide in mission
+models). Grasp keyframes are solved once after stabilization with C MuJoCo (as the CPU backend
+does) from the settled device state and uploaded.
+
+Importable without warp: the warp imports happen in the constructor, which raises
+:class:`guidefetch.errors.BackendUnavailable` when warp, mujoco_warp or a CUDA device is missing
+(``device="cpu"`` runs warp's CPU device, for smoke tests only).
+"""
+from __future__ import annotations
+
+import os
+import time
+
+import mujoco
+import numpy as np
+
+from guidefetch.errors import BackendUnavailable, ConfigError
+from guidefetch.sim import constants as C
+from guidefetch.sim import controllers as K
+from guidefetch.sim.backend import WorldSpec
+from guidefetch.sim.backend_cpu import ModelIndex
+
+# Model fields that may differ between worlds; each is a batched ("*") mujoco_warp Model field.
+BATCHED_FIELDS = ("body_mass", "body_inertia", "body_invweight0", "body_subtreemass", "dof_invweight0",
+                  "actuator_acc0", "geom_friction", "geom_pos", "geom_quat", "geom_size", "geom_aabb",
+                  "geom_rbound")
+# MjModel fields that differ between scene models but never reach the dynamics: mocap bodies' default
+# poses (mocap_pos is data), the free cup body's default pose (qpos0; initial state is set), names,
+# camera, light, static BVH, and the qpos0-derived constants re-derived per world by mj_setConst.
+IGNORED_DIFFS = ("body_pos", "body_quat", "qpos0", "qpos_spring", "cam_", "light_", "name_", "bvh_",
+                 "dof_M0", "dof_length", "stat", "names", "paths", "text_", "tex_", "mat_")
+
+
+def _import_warp(device: str | None):
+    try:
+        import warp as wp
+        import mujoco_warp as mjw
+    except ImportError as e:
+        raise BackendUnavailable(f"backend warp: needs warp-lang and mujoco-warp importable; found: {e}") from None
+    wp.config.quiet = True
+    wp.init()
+    dev = device or os.environ.get("GUIDEFETCH_WARP_DEVICE") or "cuda:0"
+    if dev.startswith("cuda") and wp.get_cuda_device_count() == 0:
+        raise BackendUnavailable("backend warp: expected a CUDA device; found none "
+                                 "(use --backend cpu, or GUIDEFETCH_WARP_DEVICE=cpu for a slow smoke test)")
+    return wp, mjw, dev
+
+
+def _strip_visual(xml: str) -> mujoco.MjModel:
+    """Mission model without its non-colliding worldbody geoms (visual-only scene furniture)."""
+    spec = mujoco.MjSpec.from_string(xml)
+    for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
+        spec.delete(g)
+    return spec.compile()
+
+
+def shared_mission_model(scenes) -> tuple[mujoco.MjModel, dict[str, mujoco.MjModel]]:
+    """One stripped model serving every scene, plus each scene's stripped model (for its geom
+    fields). Raises ConfigError naming the field if scenes differ outside BATCHED_FIELDS."""
+    from guidefetch.sim.model import mission_xml
+
+    stripped = {s: _strip_visual(mission_xml(s)) for s in ("home", "supermarket", "hospital")}
+    ref = stripped["home"]
+    allowed = set(BATCHED_FIELDS)
+    for s, m in stripped.items():
+        for name in dir(ref):
+            if name.startswith("_") or name in allowed or name.startswith(IGNORED_DIFFS):
+                continue
+            a = getattr(ref, name, None)
+            if not isinstance(a, np.ndarray):
+                continue
+            b = getattr(m, name)
+            if a.shape != b.shape or (a.dtype.kind in "fiub" and not np.array_equal(a, b)):
+                raise ConfigError(f"backend warp: scene {s!r} differs from 'home' in model field {name!r} "
+                                  f"(shapes {a.shape} vs {b.shape}); it is not a batched field, so the "
+                                  "scenes cannot share one model")
+        for f in ("timestep", "integrator", "cone", "solver", "iterations", "ls_iterations", "tolerance",
+                  "impratio", "noslip_iterations"):
+            if getattr(ref.opt, f) != getattr(m.opt, f):
+                raise ConfigError(f"backend warp: scene {s!r} option {f} differs from 'home'")
+    return ref, {s: stripped[s] for s in sorted(set(scenes))}
+
+
+def world_model_fields(shared: mujoco.MjModel, scene_model: mujoco.MjModel, w: WorldSpec,
+                       mass_scale: float = 1.0) -> dict[str, np.ndarray]:
+    """The BATCHED_FIELDS of one world: its scene's stripped model with the perturbation applied
+    exactly as the CPU backend applies it (world.apply_perturbation_to_model, then mj_setConst)."""
+    import copy
+
+    from guidefetch.sim.world import apply_perturbation_to_model
+
+    m = copy.deepcopy(scene_model)
+    apply_perturbation_to_model(m, w.perturbation)
+    if mass_scale != 1.0:
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
+        m.body_mass[b] *= mass_scale
+        m.body_inertia[b] *= mass_scale
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+    out = {}
+    for f in BATCHED_FIELDS:
+        v = np.array(getattr(m, f), dtype=np.float64)
+        if f == "geom_aabb":
+            v = v.reshape(-1, 2, 3)
+        out[f] = v
+    return out
+
+
+class WarpBackend:
+    """mujoco_warp backend (see module docstring). Same interface as :class:`CpuBackend`."""
+
+    name = "warp"
+
+    def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
+                 gait: str = "scripted", device: str | None = None, use_graph: bool | None = None):
+        if gait != "scripted":
+            raise ConfigError(f"backend warp: gait {gait!r} is not implemented as a kernel; expected 'scripted' "
+                              "(use --backend cpu for policy gaits)")
+        if not worlds:
+            raise ConfigError("backend warp: expected at least one world; found none")
+        wp, mjw, dev = _import_warp(device)
+        self.wp, self.mjw, self.device = wp, mjw, dev
+        from guidefetch.sim import warp_kernels as WK
+
+        self.WK = WK
+        t0 = time.perf_counter()
+        self.cfg = controller or K.ControllerConfig()
+        self.worlds = list(worlds)
+        self.nworld = n = len(worlds)
+        self.nsub = ns = int(self.cfg.control_substeps)
+        self.dt_s = C.TIMESTEP_S
+        self.mjm, scene_models = shared_mission_model({w.scene for w in worlds})
+        mjm = self.mjm
+        if abs(mjm.opt.timestep - self.dt_s) > 1e-12:
+            raise ConfigError(f"backend warp: model timestep {mjm.opt.timestep} != TIMESTEP_S {self.dt_s}")
+        self.ix = ix = ModelIndex(mjm)
+        from guidefetch import _core
+
+        self.fields = {f: i for i, f in enumerate(_core.SNAPSHOT_FIELDS)}
+        self.nfield = len(self.fields)
+        self._check_field_layout()
+
+        # --- host-side geometry, routes, starts (identical to CpuBackend) ----------------------
+        from guidefetch.sim.registry import scene_geometry
+        from guidefetch.sim.robots import stand_height_m
+
+        geoms = {s: scene_geometry(s) for s in scene_models}
+        self.geoms = geoms
+        self.routes = K.RouteTable([{k: v["waypoints"] for k, v in geoms[w.scene]["routes"].items()} for w in worlds])
+        self.parked = np.array([w.schedule == "sequential" for w in worlds])
+        start = {r: np.array([[geoms[w.scene]["starts"][r][k] for k in ("x", "y")] for w in worlds], float)
+                 for r in ("guider", "fetcher")}
+        syaw = {r: np.array([geoms[w.scene]["starts"][r]["yaw"] for w in worlds], float) for r in ("guider", "fetcher")}
+        off = {r: np.array([w.perturbation[f"{r}_start_offset_m"][:2] for w in worlds], float) for r in ("guider", "fetcher")}
+        start["guider"][self.parked] = np.asarray(C.PARKED_XY_M)
+        off["guider"][self.parked] = 0.0
+        self.offset_xy = np.stack([off["guider"], off["fetcher"]], 1)            # (n, 2, 2)
+        self.root_z = {r: stand_height_m(r) for r in ("guider", "fetcher")}
+        from guidefetch.sim.grasp import GraspConfig
+
+        self.grasp_cfg = GraspConfig()
+        self.exec_cfg = None
+
+        # --- model with batched per-world fields --------------------------------------------------
+        scale = float(getattr(self.cfg, "fault_object_mass_scale", 1.0))
+        per_world = [world_model_fields(mjm, scene_models[w.scene], w, scale) for w in worlds]
+        self.model_fields = {f: np.stack([p[f] for p in per_world]) for f in BATCHED_FIELDS}
+        with wp.ScopedDevice(dev):
+            self.m = mjw.put_model(mjm, batch_sizes={f: n for f in BATCHED_FIELDS})
+            for f in BATCHED_FIELDS:
+                getattr(self.m, f).assign(self.model_fields[f].astype(np.float32))
+            self.d = mjw.make_data(mjm, nworld=n, nconmax=C.NCONMAX_PER_WORLD, njmax=C.NJMAX_PER_WORLD)
+        self._initial_state(start, syaw)
+        self._alloc(start, syaw)
+        self.use_graph = (dev.startswith("cuda") if use_graph is None else bool(use_graph))
+        self._graph_tick = self._graph_phys = None
+        self.time_s = 0.0
+        self.steps_total = 0
+        self.setup_s = time.perf_counter() - t0
+        self.compile_s = None       # first graph capture / first launch (kernel compile), set lazily
+
+    # -- setup ------------------------------------------------------------------------------------
+    def _check_field_layout(self) -> None:
+        WK = self.WK
+        want = {"time_s": WK.F_TIME, "guider_x": WK.F_GX, "guider_y": WK.F_GY, "fetcher_x": WK.F_FX,
+                "fetcher_y": WK.F_FY, "guider_route_progress": WK.F_GPROG, "fetcher_route_progress": WK.F_FPROG,
+                "pad_left_contact": WK.F_PADL, "pad_right_contact": WK.F_PADR, "object_x": WK.F_OBJ,
+                "object_qw": WK.F_OBJQ, "separation_m": WK.F_SEP, "ee_x": WK.F_EE, "grasp_ref_x": WK.F_REF}
+        bad = {k: (v, self.fields.get(k)) for k, v in want.items() if self.fields.get(k) != v}
+        if bad or self.nfield != 23:
+            raise ConfigError(f"backend warp: snapshot layout (column: kernel, _core) mismatch {bad}; nfield {self.nfield}")
+
+    def _initial_state(self, start, syaw) -> None:
+        """Per-world initial state by the CPU path (world.reset_mission_data) on the shared model."""
+        from guidefetch.sim.world import reset_mission_data
+
+        mjm, n = self.mjm, self.nworld
+        d = mujoco.MjData(mjm)
+        self.qpos0 = np.zeros((n, mjm.nq))
+        self.ctrl0 = np.zeros((n, mjm.nu))
+        self.mocap_pos0 = np.zeros((n, mjm.nmocap, 3))
+        self.mocap_quat0 = np.zeros((n, mjm.nmocap, 4))
+        for i, w in enumerate(self.worlds):        # setup only, not in the tick loop
+            reset_mission_data(mjm, d, w.scene, w.schedule, w.perturbation)
+            self.qpos0[i], self.ctrl0[i] = d.qpos, d.ctrl
+            self.mocap_pos0[i], self.mocap_quat0[i] = d.mocap_pos, d.mocap_quat
+        wp = self.wp
+        with wp.ScopedDevice(self.device):
+            self.d.qpos.assign(self.qpos0.astype(np.float32))
+            self.d.qvel.zero_()
+            self.d.ctrl.assign(self.ctrl0.astype(np.float32))
+            self.d.mocap_pos.assign(self.mocap_pos0.astype(np.float32))
+            self.d.mocap_quat.assign(self.mocap_quat0.astype(np.float32))
+
+    def _alloc(self, start, syaw) -> None:
+        wp, n, ns, ix, WK = self.wp, self.nworld, self.nsub, self.ix, self.WK
+        cfg = self.cfg
+        dev = self.device
+        f64, i32 = wp.float64, wp.int32
+
+        def A(x, dt=f64):
+            return wp.array(np.ascontiguousarray(x), dtype=dt, device=dev)
+
+        self.wpts = A(self.routes.waypoints)
+        self.cum = A(self.routes.cum_m)
+        self.count = A(self.routes.count.astype(np.int32), i32)
+        self.length = A(np.nan_to_num(self.routes.length_m, nan=0.0))
+        self.offset = A(self.offset_xy)
+        stand = [C.GUIDER_STAND_Q_RAD, C.FETCHER_STAND_Q_RAD]
+        self.stand_q = A(np.array([[s[j] for j in ("hip", "thigh", "calf")] for s in stand]))
+        self.leg_phase = A(ix.leg_phase)
+        self.leg_act = A(np.stack([ix.leg_act["guider"], ix.leg_act["fetcher"]]).astype(np.int32), i32)
+        self.arm_act = A(ix.arm_act.astype(np.int32), i32)
+        self.finger_act = A(ix.finger_act.astype(np.int32), i32)
+        self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
+        S = ix.sensors
+        self.sadr = A(np.array([S[k][0] for k in ("object_pos", "object_quat", "ee_pos", "grasp_ref_pos",
+                                                   "pad_left_contact", "pad_right_contact", "separation",
+                                                   "guider_root_pos", "fetcher_root_pos")], np.int32), i32)
+        xy0 = np.stack([start["guider"], start["fetcher"]], 1) + self.offset_xy
+        self.t_route = A(np.full((n, 2), -1, np.int32), i32)
+        self.t_s = A(np.zeros((n, 2)))
+        self.t_xy = A(xy0)
+        self.t_yaw = A(np.stack([syaw["guider"], syaw["fetcher"]], 1))
+        self.travelled = A(np.zeros((n, 2)))
+        self.phase = A(np.zeros((n, 2)))
+        self.was_sync = A(np.zeros(n, np.int32), i32)
+        self.sync_rel = A(np.zeros((n, 3)))
+        self.sync_q = A(np.zeros((n, 4)))
+        self.was_active = A(np.ones(n, np.int32), i32)
+        self.frozen_qpos = wp.zeros((n, self.mjm.nq), dtype=wp.float32, device=dev)
+        self.mocap_seq = A(np.zeros((n, ns, 14)))
+        self.progress = A(np.ones((n, ns, 2)))
+        self.clock = A(np.zeros(1))
+        self.arm_key = A(np.tile(np.array(C.ARM_STOW_Q_RAD), (n, 5, 1)))
+        self.snap_dev = A(np.zeros((n, ns, self.nfield)))
+        self.cmd_dev = A(np.zeros((n, WK.NCMD)))
+        pinned = dev.startswith("cuda")
+        self.cmd_host = wp.zeros((n, WK.NCMD), dtype=f64, device="cpu", pinned=pinned)
+        self.snap_host = wp.zeros((n, ns, self.nfield), dtype=f64, device="cpu", pinned=pinned)
+        self._cmd_np = self.cmd_host.numpy()        # zero-copy views of the pinned buffers
+        self._snap_np = self.snap_host.numpy()
+        self.par = A(np.zeros(WK.NPAR))
+
+    def _params(self) -> np.ndarray:
+        WK, cfg, g = self.WK, self.cfg, self.exec_cfg
+        if g is None:
+            raise ConfigError("backend warp: set_executor_config(gates) must be called before stabilize()/tick()")
+        p = np.zeros(WK.NPAR)
+        p[WK.P_SPEED0] = 0.0 if getattr(cfg, "fault_guider_blocked", False) else cfg.guider_speed_mps
+        p[WK.P_SPEED1] = cfg.fetcher_speed_mps
+        p[WK.P_BLEND] = cfg.turn_blend_m
+        p[WK.P_YAWRATE] = cfg.yaw_rate_rps
+        p[WK.P_TURNTOL] = 0.05                      # RouteTransport default turn_tol_rad
+        p[WK.P_DT] = self.dt_s
+        p[WK.P_ROOTZ0], p[WK.P_ROOTZ1] = self.root_z["guider"], self.root_z["fetcher"]
+        p[WK.P_STRIDE] = cfg.gait_stride_m
+        p[WK.P_THIGH_AMP] = cfg.gait_thigh_amp_rad
+        p[WK.P_CALF_AMP] = cfg.gait_calf_amp_rad
+        p[WK.P_STAGE_S], p[WK.P_APPROACH_S], p[WK.P_LIFT_S] = g["stage_s"], g["approach_s"], g["lift_s"]
+        p[WK.P_CLOSE_S] = self.grasp_cfg.close_s
+        p[WK.P_OPEN_M] = C.GRIPPER_OPEN_M
+        p[WK.P_CLOSED_M] = C.GRIPPER_CLOSED_M - self.grasp_cfg.close_overshoot_m
+        p[WK.P_FAULT_OPEN] = float(bool(getattr(cfg, "fault_gripper_never_closes", False)))
+        return p
+
+    def set_executor_config(self, gate_cfg: dict) -> None:
+        """Phase durations the controllers interpolate over (owned by the Rust gate config)."""
+        self.exec_cfg = gate_cfg
+        self.par.assign(self._params())
+
+    def route_end_xy(self) -> np.ndarray:
+        return self.routes.end_xy
+
+    # -- graphs -----------------------------------------------------------------------------------
+    def _launch_physics(self) -> None:
+        for _ in range(self.nsub):
+            self.mjw.step(self.m, self.d)
+
+    def _launch_tick(self) -> None:
+        wp, WK, d, n, ns = self.wp, self.WK, self.d, self.nworld, self.nsub
+        wp.launch(WK.control_tick, dim=n, inputs=[
+            self.cmd_dev, self.par, self.wpts, self.cum, self.count, self.length, self.offset, self.stand_q,
+            self.leg_phase, self.leg_act, self.arm_act, self.finger_act, self.arm_key, self.snap_dev, ns,
+            self.t_route, self.t_s, self.t_xy, self.t_yaw, self.travelled, self.phase, self.was_sync,
+            self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
+            self.mocap_seq, self.progress, d.ctrl])
+        for k in range(ns):
+            wp.launch(WK.apply_substep, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
+                                                       self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat])
+            self.mjw.step(self.m, d)
+            wp.launch(WK.write_snapshot, dim=n, inputs=[self.cmd_dev, d.sensordata, self.sadr, self.progress,
+                                                        self.clock, self.par, k, self.snap_dev])
+        wp.launch(WK.tick_end, dim=n, inputs=[self.cmd_dev, self.t_yaw, self.sync_rel, self.sync_q,
+                                              self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel, self.snap_dev])
+        wp.launch(WK.advance_clock, dim=1, inputs=[self.clock, self.par, ns])
+
+    def _capture(self, fn):
+        wp = self.wp
+        with wp.ScopedDevice(self.device):
+            fn()                                    # eager first run compiles/loads every module
+            wp.synchronize_device()
+            with wp.ScopedCapture() as cap:
+                fn()
+        return cap.graph
+
+    def _run(self, which: str) -> None:
+        wp = self.wp
+        fn = self._launch_physics if which == "phys" else self._launch_tick
+        if not self.use_graph:
+            with wp.ScopedDevice(self.device):
+                fn()
+            return
+        attr = "_graph_phys" if which == "phys" else "_graph_tick"
+        g = getattr(self, attr)
+        if g is None:
+            t0 = time.perf_counter()
+            g = self._capture(fn)     # the eager run is this call's step; the capture records only
+            setattr(self, attr, g)
+            self.compile_s = (self.compile_s or 0.0) + time.perf_counter() - t0
+            return
+        wp.capture_launch(g)
+
+    # -- interface --------------------------------------------------------------------------------
+    def stabilize(self) -> None:
+        """Settle all worlds with standing controls (as CpuBackend.stabilize), then solve the grasp
+        keyframes per world on the CPU from the settled state and upload them."""
+        wp = self.wp
+        n_ticks = max(1, int(round(self.cfg.stabilization_s / (self.dt_s * self.nsub))))
+        for _ in range(n_ticks):
+            self._run("phys")      # the first call runs eagerly (compiles) and captures; capture does not step
+        wp.synchronize_device(self.device)
+        self.steps_total += n_ticks * self.nsub * self.nworld
+        self._grasp_keyposes()
+        self.time_s = 0.0
+        self.clock.zero_()
+
+    def _grasp_keyposes(self) -> None:
+        from guidefetch.sim.grasp import plan_grasp
+
+        mjm, ix = self.mjm, self.ix
+        qpos = self.d.qpos.numpy().astype(np.float64)
+        mpos, mquat = self.d.mocap_pos.numpy().astype(np.float64), self.d.mocap_quat.numpy().astype(np.float64)
+        keys = ("stow", "stage", "pregrasp", "grasp", "lift")
+        out = np.zeros((self.nworld, 5, 6))
+        self.ik_err_m = np.zeros(self.nworld)
+        d = mujoco.MjData(mjm)
+        k = ix.mocap["fetcher"]
+        for i, w in enumerate(self.worlds):       # setup only (IK once per world), not in the tick loop
+            d.qpos[:] = qpos[i]
+            d.mocap_pos[:], d.mocap_quat[:] = mpos[i], mquat[i]
+            stop = self.geoms[w.scene]["pickup"]["fetcher_stop"]
+            off = self.offset_xy[i, 1]
+            d.mocap_pos[k] = (stop["x"] + off[0], stop["y"] + off[1], self.root_z["fetcher"])
+            d.mocap_quat[k] = K.yaw_to_quat(np.array(stop["yaw"]))
+            plan = plan_grasp(mjm, d, self.grasp_cfg)
+            for j, key in enumerate(keys):
+                out[i, j] = getattr(plan, key)
+            self.ik_err_m[i] = plan.ik_pos_err_m
+        self.arm_keys = out
+        self.arm_key.assign(out)
+
+    def _pack_commands(self, commands: dict[str, np.ndarray]) -> None:
+        c = self._cmd_np
+        c[:, 0:2] = commands["mode"]
+        c[:, 2:4] = commands["route"]
+        c[:, 4:6] = commands["mode_elapsed_s"]
+        c[:, 6] = commands["active"]
+        c[:, 7] = commands["sync_object"]
+
+    def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
+        """One control tick (module docstring). Returns the pinned host snapshot, a zero-copy view
+        valid until the next call."""
+        wp = self.wp
+        self._pack_commands(commands)
+        nact = int(np.count_nonzero(commands["active"]))
+        wp.copy(self.cmd_dev, self.cmd_host)
+        self._run("tick")
+        wp.copy(self.snap_host, self.snap_dev)
+        wp.synchronize_device(self.device)
+        self.steps_total += nact * self.nsub
+        self.time_s = self.time_s + self.dt_s * self.nsub
+        return self._snap_np
+
+    def physics_step_latency_s(self, repeats: int = 50) -> float:
+        """Median wall time of ONE batched physics step (graph of nsub steps / nsub), warm; the
+        worlds advance, so call it on a throwaway backend or before stabilize()."""
+        wp = self.wp
+        self._run("phys")
+        wp.synchronize_device(self.device)
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            self._run("phys")
+            wp.synchronize_device(self.device)
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts)) / self.nsub
+
+    def solver_niter(self) -> np.ndarray:
+        return self.d.solver_niter.numpy()
+
+    def paths_m(self) -> dict[str, np.ndarray]:
+        t = self.travelled.numpy()
+        return {"guider": t[:, 0], "fetcher": t[:, 1]}

@@ -1,0 +1,377 @@
+"""Warp kernels of the ``warp`` backend: the CPU controllers (``sim/controllers.py``,
+``sim/backend_cpu.py``) transcribed one-to-one, one thread per world, plus snapshot assembly.
+
+Imported only by :mod:`guidefetch.sim.backend_warp` after warp is known to be importable.
+Controller state is float64 (as on the CPU: route arc length accumulates ~60 000 increments of
+1.1 mm); physics state is mujoco_warp's float32. Every kernel reads the packed command row
+``cmd (nworld, NCMD)`` and does nothing for inactive worlds except the freeze kernel's hold.
+
+Mirrored functions (keep in step with their CPU counterparts):
+
+- :func:`route_sample`       ``RouteTable.sample`` (segment search, heading blend around waypoints)
+- :func:`control_tick`       ``RouteTransport.advance`` (in-place turning, speed, offset) for both
+                             robots, ``ScriptedGait.targets``, ``CpuBackend._arm_targets`` (smoothstep
+                             stage/lift, linear two-part approach, finger law, fault flags),
+                             and the first half of ``CpuBackend._sync`` (capture of the carried pose)
+- :func:`tick_end`           the second half of ``CpuBackend._sync`` (object imposed on the end
+                             effector, velocity zeroed) and the frozen-row repeat of inactive worlds
+"""
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+# packed command row (one float64 H2D copy per tick): see WarpBackend._pack_commands
+CMD_MODE0, CMD_MODE1, CMD_ROUTE0, CMD_ROUTE1, CMD_EL0, CMD_EL1, CMD_ACTIVE, CMD_SYNC = range(8)
+NCMD = 8
+
+# executor mode codes (docs/ARCHITECTURE.md)
+M_NAVIGATE, M_MOVE, M_STAGE, M_APPROACH, M_CLOSE, M_LIFT, M_HOLD, M_CARRY, M_DONE = 1, 2, 3, 4, 5, 6, 7, 8, 10
+
+# arm keyframe slots in ``arm_key (nworld, 5, 6)``
+K_STOW, K_STAGE, K_PREGRASP, K_GRASP, K_LIFT = range(5)
+
+# controller parameters ``par`` (float64) -- WarpBackend._params writes them in this order
+(P_SPEED0, P_SPEED1, P_BLEND, P_YAWRATE, P_TURNTOL, P_DT, P_ROOTZ0, P_ROOTZ1, P_STRIDE, P_THIGH_AMP,
+ P_CALF_AMP, P_STAGE_S, P_APPROACH_S, P_LIFT_S, P_CLOSE_S, P_OPEN_M, P_CLOSED_M, P_FAULT_OPEN) = range(18)
+NPAR = 18
+
+# snapshot columns (guidefetch._core.SNAPSHOT_FIELDS; asserted against it in backend_warp)
+F_TIME, F_GX, F_GY, F_FX, F_FY, F_GPROG, F_FPROG, F_PADL, F_PADR = range(9)
+F_OBJ, F_OBJQ, F_SEP, F_EE, F_REF = 9, 12, 16, 17, 20
+
+# sensor addresses ``sadr`` (int32) -- WarpBackend writes them in this order
+S_OBJ, S_OBJQ, S_EE, S_REF, S_PADL, S_PADR, S_SEP, S_GROOT, S_FROOT = range(9)
+
+
+@wp.func
+def wrap_angle(x: wp.float64) -> wp.float64:
+    """``np.angle(np.exp(1j * x))``."""
+    return wp.atan2(wp.sin(x), wp.cos(x))
+
+
+@wp.func
+def smooth01(u: wp.float64) -> wp.float64:
+    v = wp.clamp(u, wp.float64(0.0), wp.float64(1.0))
+    return v * v * (wp.float64(3.0) - wp.float64(2.0) * v)
+
+
+@wp.func
+def route_sample(wpts: wp.array4d(dtype=wp.float64), cum: wp.array3d(dtype=wp.float64),
+                 count: wp.array2d(dtype=wp.int32), length: wp.array2d(dtype=wp.float64),
+                 w: int, r: int, s_in: wp.float64, blend: wp.float64) -> wp.vec3d:
+    """(x, y, heading) at arc length ``s_in`` on route ``r`` of world ``w`` (RouteTable.sample)."""
+    W = cum.shape[2]
+    L = length[w, r]
+    s = wp.clamp(s_in, wp.float64(0.0), L)
+    last_seg = wp.max(count[w, r] - 2, 0)
+    n_le = int(0)
+    for j in range(W):
+        if cum[w, r, j] <= s:
+            n_le += 1
+    seg = wp.clamp(n_le - 1, 0, last_seg)
+    ax = wpts[w, r, seg, 0]
+    ay = wpts[w, r, seg, 1]
+    bx = wpts[w, r, seg + 1, 0]
+    by = wpts[w, r, seg + 1, 1]
+    c0 = cum[w, r, seg]
+    c1 = cum[w, r, seg + 1]
+    t = wp.float64(1.0)
+    if c1 > c0:
+        t = (s - c0) / wp.max(c1 - c0, wp.float64(1e-12))
+    px = ax + t * (bx - ax)
+    py = ay + t * (by - ay)
+    yaw = wp.atan2(by - ay, bx - ax)
+    nxt = wp.min(seg + 1, last_seg)
+    dx2 = wpts[w, r, nxt + 1, 0] - bx
+    dy2 = wpts[w, r, nxt + 1, 1] - by
+    if wp.sqrt(dx2 * dx2 + dy2 * dy2) > wp.float64(1e-9) and nxt > seg:
+        yaw2 = wp.atan2(dy2, dx2)
+        to_end = c1 - s
+        u = wp.clamp(wp.float64(1.0) - to_end / wp.max(blend, wp.float64(1e-9)), wp.float64(0.0),
+                     wp.float64(1.0)) * wp.float64(0.5)
+        yaw = yaw + u * wrap_angle(yaw2 - yaw)
+    return wp.vec3d(px, py, yaw)
+
+
+@wp.func
+def quat_mul64(a: wp.vec4d, b: wp.vec4d) -> wp.vec4d:
+    """(w, x, y, z) product, as ``backend_cpu._quat_mul``."""
+    return wp.vec4d(a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                    a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                    a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                    a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+
+
+@wp.func
+def yaw_quat64(yaw: wp.float64) -> wp.vec4d:
+    h = yaw * wp.float64(0.5)
+    return wp.vec4d(wp.cos(h), wp.float64(0.0), wp.float64(0.0), wp.sin(h))
+
+
+@wp.kernel
+def control_tick(
+    cmd: wp.array2d(dtype=wp.float64), par: wp.array(dtype=wp.float64),
+    wpts: wp.array4d(dtype=wp.float64), cum: wp.array3d(dtype=wp.float64),
+    count: wp.array2d(dtype=wp.int32), length: wp.array2d(dtype=wp.float64),
+    offset: wp.array3d(dtype=wp.float64),           # (nworld, 2 robots, 2)
+    stand_q: wp.array2d(dtype=wp.float64),          # (2 robots, 3) hip thigh calf
+    leg_phase: wp.array(dtype=wp.float64),          # (4,) legs in actuator order
+    leg_act: wp.array2d(dtype=wp.int32),            # (2 robots, 12)
+    arm_act: wp.array(dtype=wp.int32), finger_act: wp.array(dtype=wp.int32),
+    arm_key: wp.array3d(dtype=wp.float64),          # (nworld, 5, 6)
+    snap: wp.array3d(dtype=wp.float64),             # previous tick's rows (sync capture)
+    nsub: int,
+    # transport / gait / sync state (in-out)
+    t_route: wp.array2d(dtype=wp.int32), t_s: wp.array2d(dtype=wp.float64),
+    t_xy: wp.array3d(dtype=wp.float64), t_yaw: wp.array2d(dtype=wp.float64),
+    travelled: wp.array2d(dtype=wp.float64), phase: wp.array2d(dtype=wp.float64),
+    was_sync: wp.array(dtype=wp.int32), sync_rel: wp.array2d(dtype=wp.float64),
+    sync_q: wp.array2d(dtype=wp.float64),
+    was_active: wp.array(dtype=wp.int32), frozen_qpos: wp.array2d(dtype=wp.float32),
+    qpos: wp.array2d(dtype=wp.float32),
+    # outputs
+    mocap_seq: wp.array3d(dtype=wp.float64),        # (nworld, nsub, 2 robots * 7): pos(3) quat(4)
+    progress: wp.array3d(dtype=wp.float64),         # (nworld, nsub, 2)
+    ctrl: wp.array2d(dtype=wp.float32),
+):
+    w = wp.tid()
+    active = cmd[w, CMD_ACTIVE] > wp.float64(0.5)
+    if not active:
+        if was_active[w] != 0:      # freeze the state reached at the end of the last active tick
+            for j in range(qpos.shape[1]):
+                frozen_qpos[w, j] = qpos[w, j]
+            was_active[w] = 0
+        return
+    was_active[w] = 1
+    dt = par[P_DT]
+    blend = par[P_BLEND]
+    rate = par[P_YAWRATE]
+    tol = par[P_TURNTOL]
+
+    # --- object sync capture (CpuBackend._sync, "new" branch): previous tick's last row, yaw_prev
+    sync = cmd[w, CMD_SYNC] > wp.float64(0.5)
+    if sync and was_sync[w] == 0:
+        last = nsub - 1
+        yp = t_yaw[w, 1]
+        rx = snap[w, last, F_OBJ + 0] - snap[w, last, F_EE + 0]
+        ry = snap[w, last, F_OBJ + 1] - snap[w, last, F_EE + 1]
+        c = wp.cos(-yp)
+        s_ = wp.sin(-yp)
+        sync_rel[w, 0] = c * rx - s_ * ry
+        sync_rel[w, 1] = s_ * rx + c * ry
+        sync_rel[w, 2] = snap[w, last, F_OBJ + 2] - snap[w, last, F_EE + 2]
+        oq = wp.vec4d(snap[w, last, F_OBJQ + 0], snap[w, last, F_OBJQ + 1], snap[w, last, F_OBJQ + 2],
+                      snap[w, last, F_OBJQ + 3])
+        q = quat_mul64(yaw_quat64(-yp), oq)
+        for j in range(4):
+            sync_q[w, j] = q[j]
+    if sync:
+        was_sync[w] = 1
+    else:
+        was_sync[w] = 0
+
+    # --- route transport + gait, both robots (RouteTransport.advance, ScriptedGait.targets)
+    for rb in range(2):
+        mode = int(cmd[w, CMD_MODE0 + rb])
+        route = int(cmd[w, CMD_ROUTE0 + rb])
+        speed = par[P_SPEED0 + rb]
+        root_z = par[P_ROOTZ0 + rb]
+        moving = (mode == M_NAVIGATE or mode == M_MOVE or mode == M_CARRY) and route >= 0
+        if moving and route != t_route[w, rb]:
+            t_s[w, rb] = wp.float64(0.0)
+        if moving:
+            t_route[w, rb] = route
+        x0 = t_xy[w, rb, 0]
+        y0 = t_xy[w, rb, 1]
+        x = x0
+        y = y0
+        cur = t_yaw[w, rb]
+        s = t_s[w, rb]
+        r = t_route[w, rb]
+        L = wp.float64(1.0)
+        if moving:
+            L = length[w, r]
+        for k in range(nsub):
+            prog = wp.float64(1.0)
+            if moving:
+                hd = route_sample(wpts, cum, count, length, w, r, s, blend)
+                err = wrap_angle(hd[2] - cur)
+                turning = wp.abs(err) > tol
+                cur = cur + wp.clamp(err, -rate * dt, rate * dt)
+                if not turning:
+                    s = wp.min(s + speed * dt, L)
+                ps = route_sample(wpts, cum, count, length, w, r, s, blend)
+                if not turning:
+                    cur = ps[2]
+                x = ps[0] + offset[w, rb, 0]
+                y = ps[1] + offset[w, rb, 1]
+                prog = s / wp.max(L, wp.float64(1e-12))
+            progress[w, k, rb] = prog
+            base = rb * 7
+            mocap_seq[w, k, base + 0] = x
+            mocap_seq[w, k, base + 1] = y
+            mocap_seq[w, k, base + 2] = root_z
+            q = yaw_quat64(cur)
+            for j in range(4):
+                mocap_seq[w, k, base + 3 + j] = q[j]
+        if moving:
+            t_s[w, rb] = s
+        t_xy[w, rb, 0] = x
+        t_xy[w, rb, 1] = y
+        t_yaw[w, rb] = cur
+        step = wp.sqrt((x - x0) * (x - x0) + (y - y0) * (y - y0))
+        travelled[w, rb] = travelled[w, rb] + step
+        # gait: phase advances with distance; trot only while the root moved this tick
+        two_pi = wp.float64(2.0 * math.pi)
+        ph0 = wp.mod(phase[w, rb] + two_pi * step / par[P_STRIDE], two_pi)
+        if ph0 < wp.float64(0.0):
+            ph0 = ph0 + two_pi
+        phase[w, rb] = ph0
+        mv = wp.float64(0.0)
+        if step > wp.float64(0.0):
+            mv = wp.float64(1.0)
+        for leg in range(4):
+            ph = ph0 + leg_phase[leg]
+            sn = wp.sin(ph)
+            ctrl[w, leg_act[rb, leg * 3 + 0]] = wp.float32(stand_q[rb, 0])
+            ctrl[w, leg_act[rb, leg * 3 + 1]] = wp.float32(stand_q[rb, 1] + mv * par[P_THIGH_AMP] * sn)
+            ctrl[w, leg_act[rb, leg * 3 + 2]] = wp.float32(stand_q[rb, 2] - mv * par[P_CALF_AMP] * wp.max(sn, wp.float64(0.0)))
+
+    # --- arm keyframes and finger law (CpuBackend._arm_targets)
+    fm = int(cmd[w, CMD_MODE1])
+    el = cmd[w, CMD_EL1]
+    src = K_STOW
+    dst = K_STOW
+    u = wp.float64(0.0)
+    if fm == M_STAGE:
+        src = K_STOW
+        dst = K_STAGE
+        u = smooth01(el / wp.max(par[P_STAGE_S], wp.float64(1e-9)))
+    elif fm == M_APPROACH:
+        half = wp.float64(0.5) * par[P_APPROACH_S]
+        if el < half:
+            src = K_STAGE
+            dst = K_PREGRASP
+            u = wp.clamp(el / half, wp.float64(0.0), wp.float64(1.0))
+        else:
+            src = K_PREGRASP
+            dst = K_GRASP
+            u = wp.clamp((el - half) / half, wp.float64(0.0), wp.float64(1.0))
+    elif fm == M_CLOSE:
+        src = K_GRASP
+        dst = K_GRASP
+    elif fm == M_LIFT:
+        src = K_GRASP
+        dst = K_LIFT
+        u = smooth01(el / wp.max(par[P_LIFT_S], wp.float64(1e-9)))
+    elif fm == M_HOLD or fm == M_CARRY or fm == M_DONE:
+        src = K_LIFT
+        dst = K_LIFT
+    for j in range(6):
+        q0 = arm_key[w, src, j]
+        ctrl[w, arm_act[j]] = wp.float32(q0 + u * (arm_key[w, dst, j] - q0))
+    g = par[P_OPEN_M]
+    if fm == M_CLOSE:
+        uc = smooth01(el / par[P_CLOSE_S])
+        g = par[P_OPEN_M] + uc * (par[P_CLOSED_M] - par[P_OPEN_M])
+    elif fm == M_LIFT or fm == M_HOLD or fm == M_CARRY or fm == M_DONE:
+        g = par[P_CLOSED_M]
+    if par[P_FAULT_OPEN] > wp.float64(0.5):
+        g = par[P_OPEN_M]
+    ctrl[w, finger_act[0]] = wp.float32(g)
+    ctrl[w, finger_act[1]] = wp.float32(g)
+
+
+@wp.kernel
+def apply_substep(cmd: wp.array2d(dtype=wp.float64), mocap_seq: wp.array3d(dtype=wp.float64),
+                  mocap_id: wp.array(dtype=wp.int32), k: int, frozen_qpos: wp.array2d(dtype=wp.float32),
+                  qpos: wp.array2d(dtype=wp.float32), qvel: wp.array2d(dtype=wp.float32),
+                  mocap_pos: wp.array2d(dtype=wp.vec3), mocap_quat: wp.array2d(dtype=wp.quat)):
+    """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest."""
+    w = wp.tid()
+    if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
+        for rb in range(2):
+            b = rb * 7
+            mid = mocap_id[rb]
+            mocap_pos[w, mid] = wp.vec3(wp.float32(mocap_seq[w, k, b + 0]), wp.float32(mocap_seq[w, k, b + 1]),
+                                        wp.float32(mocap_seq[w, k, b + 2]))
+            mocap_quat[w, mid] = wp.quat(wp.float32(mocap_seq[w, k, b + 3]), wp.float32(mocap_seq[w, k, b + 4]),
+                                         wp.float32(mocap_seq[w, k, b + 5]), wp.float32(mocap_seq[w, k, b + 6]))
+    else:
+        for j in range(qpos.shape[1]):
+            qpos[w, j] = frozen_qpos[w, j]
+        for j in range(qvel.shape[1]):
+            qvel[w, j] = wp.float32(0.0)
+
+
+@wp.kernel
+def write_snapshot(cmd: wp.array2d(dtype=wp.float64), sens: wp.array2d(dtype=wp.float32),
+                   sadr: wp.array(dtype=wp.int32), progress: wp.array3d(dtype=wp.float64),
+                   clock: wp.array(dtype=wp.float64), par: wp.array(dtype=wp.float64), k: int,
+                   snap: wp.array3d(dtype=wp.float64)):
+    """Row ``k`` of the tick's snapshot from the sensors of substep ``k`` (CpuBackend.tick)."""
+    w = wp.tid()
+    if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
+        return
+    snap[w, k, F_TIME] = clock[0] + par[P_DT] * wp.float64(k + 1)
+    snap[w, k, F_GX] = wp.float64(sens[w, sadr[S_GROOT] + 0])
+    snap[w, k, F_GY] = wp.float64(sens[w, sadr[S_GROOT] + 1])
+    snap[w, k, F_FX] = wp.float64(sens[w, sadr[S_FROOT] + 0])
+    snap[w, k, F_FY] = wp.float64(sens[w, sadr[S_FROOT] + 1])
+    snap[w, k, F_GPROG] = progress[w, k, 0]
+    snap[w, k, F_FPROG] = progress[w, k, 1]
+    pl = wp.float64(0.0)
+    if sens[w, sadr[S_PADL]] > wp.float32(0.0):
+        pl = wp.float64(1.0)
+    pr = wp.float64(0.0)
+    if sens[w, sadr[S_PADR]] > wp.float32(0.0):
+        pr = wp.float64(1.0)
+    snap[w, k, F_PADL] = pl
+    snap[w, k, F_PADR] = pr
+    for j in range(3):
+        snap[w, k, F_OBJ + j] = wp.float64(sens[w, sadr[S_OBJ] + j])
+        snap[w, k, F_EE + j] = wp.float64(sens[w, sadr[S_EE] + j])
+        snap[w, k, F_REF + j] = wp.float64(sens[w, sadr[S_REF] + j])
+    for j in range(4):
+        snap[w, k, F_OBJQ + j] = wp.float64(sens[w, sadr[S_OBJQ] + j])
+    snap[w, k, F_SEP] = wp.float64(sens[w, sadr[S_SEP]])
+
+
+@wp.kernel
+def tick_end(cmd: wp.array2d(dtype=wp.float64), t_yaw: wp.array2d(dtype=wp.float64),
+             sync_rel: wp.array2d(dtype=wp.float64), sync_q: wp.array2d(dtype=wp.float64),
+             obj_qadr: int, obj_dadr: int, nsub: int,
+             qpos: wp.array2d(dtype=wp.float32), qvel: wp.array2d(dtype=wp.float32),
+             snap: wp.array3d(dtype=wp.float64)):
+    """Object synchronized to the end effector after the last substep (CpuBackend._sync); frozen
+    worlds repeat their last row in every substep row."""
+    w = wp.tid()
+    last = nsub - 1
+    if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
+        for k in range(last):
+            for f in range(snap.shape[2]):
+                snap[w, k, f] = snap[w, last, f]
+        return
+    if cmd[w, CMD_SYNC] < wp.float64(0.5):
+        return
+    yaw = t_yaw[w, 1]
+    c = wp.cos(yaw)
+    s = wp.sin(yaw)
+    rx = sync_rel[w, 0]
+    ry = sync_rel[w, 1]
+    qpos[w, obj_qadr + 0] = wp.float32(snap[w, last, F_EE + 0] + c * rx - s * ry)
+    qpos[w, obj_qadr + 1] = wp.float32(snap[w, last, F_EE + 1] + s * rx + c * ry)
+    qpos[w, obj_qadr + 2] = wp.float32(snap[w, last, F_EE + 2] + sync_rel[w, 2])
+    q = quat_mul64(yaw_quat64(yaw), wp.vec4d(sync_q[w, 0], sync_q[w, 1], sync_q[w, 2], sync_q[w, 3]))
+    for j in range(4):
+        qpos[w, obj_qadr + 3 + j] = wp.float32(q[j])
+    for j in range(6):
+        qvel[w, obj_dadr + j] = wp.float32(0.0)
+
+
+@wp.kernel
+def advance_clock(clock: wp.array(dtype=wp.float64), par: wp.array(dtype=wp.float64), nsub: int):
+    """Mission clock: ``time_s = t[-1]`` with ``t = time_s + dt * arange(1, nsub + 1)`` (CPU)."""
+    clock[0] = clock[0] + par[P_DT] * wp.float64(nsub)
