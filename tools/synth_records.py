@@ -119,11 +119,11 @@ def _actions(plan: dict, case: dict, schedule: str) -> tuple[list[dict], float]:
         spans = [(0.0, 0.8 * T), (0.0, t_grasp), (t_grasp, t_grasp + g), (t_grasp + g, T)]
     out = []
     for i, (a, (s, e)) in enumerate(zip(plan["actions"], spans)):
-        state = "completed"
+        state = "succeeded"
         if not ok and a["skill"] == "grasp":
             state, e = "failed", s + g
         elif not ok and a["skill"] == "carry":
-            state, s, e = "skipped", None, None
+            state, s, e = "pending", None, None
         out.append({"id": f"a{i}", "step": a["step"], "robot": a["robot"], "skill": a["skill"],
                     "target": a["target"], "state": state, "start_s": s, "end_s": e})
     end = T if ok else t_grasp + g
@@ -147,7 +147,7 @@ def _record(scene: str, seed: int, prov: str, schedule: str, case: dict | None, 
                              "prompt_tokens": int(rng.integers(600, 700)),
                              "completion_tokens": int(rng.integers(120, 200)), "finish_reason": "stop",
                              "outcome": "rejected" if invalid else "accepted",
-                             "errors": ["schema.unknown_skill"] if invalid else []}],
+                             "errors": [{"rule": "skill.unknown", "message": "skill 'fly' is not registered"}] if invalid else []}],
                "fallback": False, "replay": False}
         if invalid:
             raw = bad
@@ -161,7 +161,7 @@ def _record(scene: str, seed: int, prov: str, schedule: str, case: dict | None, 
     if invalid:
         return base | {
             "plan": {"raw": raw, "normalized": None,
-                     "validation": {"accepted": False, "errors": [{"rule": "schema.unknown_skill", "message": "skill 'fly' is not registered"}]},
+                     "validation": {"accepted": False, "errors": [{"rule": "skill.unknown", "message": "skill 'fly' is not registered"}]},
                      "levels": [], "agreement_with_scripted": False},
             "llm": llm, "actions": [],
             "terminal": {k: False for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},

@@ -67,6 +67,11 @@ def main(argv: list[str] | None = None) -> int:
         else:
             print(f"error: {e}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # e.g. `guidefetch ... | head`: not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("interrupted; completed episodes are kept (use --resume)", file=sys.stderr)
         return 130

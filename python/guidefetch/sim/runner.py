@@ -203,7 +203,7 @@ def _simulate(eps, plans, perts, store, config, gates, controller, backend_name,
         if ex.done():
             break
         if ticks % 50 == 0:
-            bar.set_postfix(sim_s=f"{be.time_s:.0f}", refresh=False)
+            bar.set_postfix(sim_s=f"{be.time_s:.0f}", active=int(commands["active"].sum()))
     bar.close()
     loop_s = time.perf_counter() - t_loop
     return {"build_s": build_s, "loop_s": loop_s, "ticks": ticks, "world_steps": int(getattr(be, "steps_total", 0)),
