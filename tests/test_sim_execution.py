@@ -139,3 +139,26 @@ def test_reproduce_cli_writes_four_complete_records_readable_by_analysis(tmp_pat
     # a second run into the same directory without --resume is refused with a clear error
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert p.returncode == 1 and "--resume" in (p.stdout + p.stderr)
+
+
+def test_analysis_tables_trace_to_real_records(tmp_path):
+    """Issue 6 acceptance 4 on real records: tables render, a Table 2 cell recomputed by hand."""
+    import polars as pl
+
+    from guidefetch.analysis import report, tables
+    from guidefetch.analysis.load import load_runs
+
+    out = tmp_path / "real"
+    eps = [Episode("home", s, "scripted", x) for s in (0, 1) for x in ("sequential", "parallel")]
+    run_batch(eps, out, progress=False)
+    res = report.analyze([out], out_dir=out / "tables", with_figures=False)
+    assert (out / "tables").is_dir() and any(p.suffix == ".md" for p in (out / "tables").iterdir())
+    frame = load_runs([out]).frame
+    t = tables.table2(frame, "scripted")
+    row = t.frame.filter(pl.col("scene") == "home").row(0, named=True)
+    ok = frame.filter(pl.col("success"))
+    common = set(ok.filter(pl.col("schedule") == "sequential")["seed"]) & set(ok.filter(pl.col("schedule") == "parallel")["seed"])
+    seq = ok.filter((pl.col("schedule") == "sequential") & pl.col("seed").is_in(sorted(common)))["makespan_s"]
+    assert row["pairs"] == len(common)
+    assert row["seq_makespan_s"] == pytest.approx(sum(seq) / len(seq), rel=1e-12)
+    assert res.timings_s["statistics"] < 5.0
