@@ -424,10 +424,13 @@ class WarpBackend:
         self.time_s = self.time_s + self.dt_s * self.nsub
         return self._snap_np
 
-    def physics_step_latency_s(self, repeats: int = 50) -> float:
-        """Median wall time of ONE batched physics step (graph of nsub steps / nsub), warm; the
-        worlds advance, so call it on a throwaway backend or before stabilize()."""
+    _STATE = ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "time", "qacc_warmstart")
+
+    def physics_step_latency_s(self, repeats: int = 30) -> float:
+        """Median wall time of ONE batched physics step (the nsub-step physics graph / nsub), warm.
+        The state is saved first and restored after, so the mission is unaffected."""
         wp = self.wp
+        saved = {k: getattr(self.d, k).numpy().copy() for k in self._STATE if getattr(self.d, k, None) is not None}
         self._run("phys")
         wp.synchronize_device(self.device)
         ts = []
@@ -436,6 +439,9 @@ class WarpBackend:
             self._run("phys")
             wp.synchronize_device(self.device)
             ts.append(time.perf_counter() - t0)
+        for k, v in saved.items():
+            getattr(self.d, k).assign(v)
+        wp.synchronize_device(self.device)
         return float(np.median(ts)) / self.nsub
 
     def solver_niter(self) -> np.ndarray:

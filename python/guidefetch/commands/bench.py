@@ -1,0 +1,179 @@
+"""``guidefetch bench``: physics floor vs end-to-end reproduction wall, per backend and batch size.
+
+For each ``N`` in ``--worlds``: N episodes cycled through the paper set (3 scenes x 30 seeds x
+2 schedules x 2 provenances; every plan is the scripted reference plan, so the bench needs no LLM),
+one batch, the same hot loop as ``sim/runner.py`` (``snap = backend.tick(commands);
+commands = executor.step(snap)``) without record writing. Printed per N:
+
+- physics-only batched step latency (one step of all N worlds, warm, median) and world-steps/s
+- harness overhead per tick (loop wall / ticks minus ``nsub`` physics steps), split into executor
+  and backend (controllers, copies) where measurable
+- end-to-end wall (backend build + stabilization + loop) and the mission loop alone
+- physics floor = longest episode's steps x physics-only step latency, and wall / floor
+"""
+from __future__ import annotations
+
+import json
+import time
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bench", help="physics-only latency, harness overhead and reproduction wall vs the physics floor")
+    p.add_argument("--backend", default="cpu", choices=["cpu", "warp"])
+    p.add_argument("--worlds", default="360", help="comma-separated batch sizes, e.g. 360,1024,4096")
+    p.add_argument("--physics-only", action="store_true", help="measure the physics step latency only (no mission loop)")
+    p.add_argument("--threads", type=int, default=None, help="CPU backend threads (default: all cores)")
+    p.add_argument("--repeats", type=int, default=30, help="timed repeats of the physics-only measurement")
+    p.add_argument("--json", default=None, help="also write the results as JSON to this file")
+    p.set_defaults(func=run)
+
+
+def paper_cycle(n: int):
+    """``n`` episodes cycling through the paper set, consecutive ones rotating scene and schedule."""
+    from guidefetch.runs import episode_list
+
+    paper = sorted(episode_list("home,supermarket,hospital", "30", "scripted,online", "sequential,parallel"),
+                   key=lambda e: (e.seed, e.provenance, e.schedule, e.scene))
+    return [paper[i % len(paper)] for i in range(n)]
+
+
+def _plans(eps):
+    from guidefetch import _core
+    from guidefetch.sim.runner import validated_plan
+
+    cache = {}
+    for e in eps:
+        if (e.scene, e.schedule) not in cache:
+            p = validated_plan(_core.scripted_plan_json(e.scene, e.schedule), e.scene, e.schedule)
+            cache[(e.scene, e.schedule)] = p.compiled
+    return [cache[(e.scene, e.schedule)] for e in eps]
+
+
+def _cpu_physics_latency(be, repeats: int) -> float:
+    """One batched rollout of ``nsub`` steps of every world with the current controls, / nsub.
+    ``_rollout`` returns new states without storing them, so the mission is unaffected."""
+    import numpy as np
+
+    idx = np.arange(be.nworld)
+    ns = be.nsub
+    ctrl = np.repeat(be.ctrl[:, None, :], ns, 1)
+    mp = np.repeat(be.mocap_pos[:, None], ns, 1)
+    mq = np.repeat(be.mocap_quat[:, None], ns, 1)
+    blk = be._control_block(idx, ctrl, mp, mq)
+    steps = be.steps_total
+    be._rollout(idx, blk)
+    ts = []
+    for _ in range(max(1, repeats // 5)):
+        t0 = time.perf_counter()
+        be._rollout(idx, blk)
+        ts.append(time.perf_counter() - t0)
+    be.steps_total = steps
+    return float(np.median(ts)) / ns
+
+
+def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int | None = None,
+              repeats: int = 30, backend_kw: dict | None = None) -> dict:
+    """Measure one batch size (module docstring); returns a JSON-ready dict."""
+    import numpy as np
+
+    from guidefetch import _core
+    from guidefetch.sim.backend import WorldSpec, make_backend
+    from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.runner import registry_ids
+
+    eps = paper_cycle(n)
+    gates = json.loads(_core.gate_config_json())
+    kw = dict(backend_kw or {})
+    if backend == "cpu" and threads:
+        kw["nthread"] = threads
+    t0 = time.perf_counter()
+    worlds = [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps]
+    be = make_backend(backend, worlds, **kw)
+    be.set_executor_config(gates)
+    ids = [registry_ids(e.scene) for e in eps]
+    ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
+                        [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
+                        np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    build_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    be.stabilize()
+    stabilize_s = time.perf_counter() - t1
+    lat = (be.physics_step_latency_s(repeats) if backend == "warp" else _cpu_physics_latency(be, repeats))
+    out = {"backend": backend, "worlds": n, "nsub": be.nsub, "build_s": build_s, "stabilize_s": stabilize_s,
+           "compile_s": getattr(be, "compile_s", None), "physics_step_latency_s": lat,
+           "world_steps_per_s": n / lat}
+    if backend == "warp":
+        niter = be.solver_niter()
+        out["solver_niter_mean"] = float(np.mean(niter))
+        out["solver_niter_max"] = int(np.max(niter))
+        out["nacon"] = int(be.d.nacon.numpy()[0])
+    if physics_only:
+        return out
+    commands = ex.commands()
+    t_be = t_ex = 0.0
+    ticks = 0
+    t2 = time.perf_counter()
+    while True:
+        a = time.perf_counter()
+        snap = be.tick(commands)
+        b = time.perf_counter()
+        commands = ex.step(snap)
+        t_ex += time.perf_counter() - b
+        t_be += b - a
+        ticks += 1
+        if ex.done():
+            break
+    loop_s = time.perf_counter() - t2
+    results = [json.loads(r) for r in ex.results_json()]
+    e2e_s = time.perf_counter() - t0
+    dt = be.dt_s
+    longest_steps = int(round(max(r["sim_time_s"] for r in results) / dt))
+    floor_s = longest_steps * lat
+    phys_tick_s = be.nsub * lat
+    out |= {
+        "ticks": ticks, "loop_s": loop_s, "e2e_s": e2e_s, "longest_episode_steps": longest_steps,
+        "physics_floor_s": floor_s, "loop_over_floor": loop_s / floor_s, "e2e_over_floor": e2e_s / floor_s,
+        "harness_overhead_per_tick_s": loop_s / ticks - phys_tick_s,
+        "executor_per_tick_s": t_ex / ticks, "backend_tick_s": t_be / ticks,
+        "success": sum(bool(r["success"]) for r in results), "episodes": len(results),
+        "first_failed_gates": _count(r["first_failed_gate"] for r in results if not r["success"]),
+    }
+    return out
+
+
+def _count(it) -> dict:
+    d: dict = {}
+    for x in it:
+        d[str(x)] = d.get(str(x), 0) + 1
+    return d
+
+
+def format_row(r: dict) -> str:
+    s = (f"{r['backend']:>5} N={r['worlds']:>5}  step {r['physics_step_latency_s'] * 1e6:8.1f} us  "
+         f"{r['world_steps_per_s'] / 1e6:6.3f} M world-steps/s")
+    if "loop_s" in r:
+        s += (f"  overhead/tick {r['harness_overhead_per_tick_s'] * 1e6:8.1f} us (executor "
+              f"{r['executor_per_tick_s'] * 1e6:.0f} us)  loop {r['loop_s']:7.1f} s  e2e {r['e2e_s']:7.1f} s  "
+              f"floor {r['physics_floor_s']:7.1f} s  loop/floor {r['loop_over_floor']:.3f}  e2e/floor "
+              f"{r['e2e_over_floor']:.3f}  success {r['success']}/{r['episodes']}")
+    return s
+
+
+def run(args) -> int:
+    from guidefetch.errors import ConfigError
+
+    try:
+        sizes = [int(x) for x in str(args.worlds).split(",") if x.strip()]
+    except ValueError:
+        raise ConfigError(f"--worlds: expected comma-separated positive integers; found {args.worlds!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise ConfigError(f"--worlds: expected comma-separated positive integers; found {args.worlds!r}")
+    rows = []
+    for n in sizes:
+        r = bench_one(args.backend, n, physics_only=args.physics_only, threads=args.threads, repeats=args.repeats)
+        rows.append(r)
+        print(format_row(r), flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=2)
+    return 0

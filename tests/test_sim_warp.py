@@ -1,0 +1,310 @@
+"""warp backend: import/availability contract (no GPU needed), the shared batched model, the
+controller kernels against the numpy CPU controllers on warp's CPU device, the cross-backend
+comparison, the bench command; and GPU runs against the CPU backend (``@pytest.mark.gpu``)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from guidefetch.errors import BackendUnavailable
+
+
+def _has(mod: str) -> bool:
+    try:
+        __import__(mod)
+        return True
+    except ImportError:
+        return False
+
+
+HAS_WARP = _has("warp")
+HAS_MJW = HAS_WARP and _has("mujoco_warp")
+
+
+def _cuda() -> bool:
+    if not HAS_MJW:
+        return False
+    import warp as wp
+
+    wp.config.quiet = True
+    return wp.get_cuda_device_count() > 0
+
+
+def test_imports_without_warp_and_refuses_on_construction():
+    code = """
+import sys
+sys.modules['warp'] = None          # import warp -> ImportError
+sys.modules['mujoco_warp'] = None
+import guidefetch.sim.backend_warp as bw
+from guidefetch.errors import BackendUnavailable
+from guidefetch.sim.backend import WorldSpec, make_backend
+from guidefetch.sim.perturb import perturbation
+try:
+    make_backend('warp', [WorldSpec('home', 'parallel', perturbation('home', 0))])
+except BackendUnavailable as e:
+    assert 'warp' in str(e), e
+    print('OK', e)
+else:
+    raise SystemExit('expected BackendUnavailable')
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("OK")
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_no_cuda_is_backend_unavailable(monkeypatch):
+    if _cuda():
+        pytest.skip("a CUDA device is present")
+    from guidefetch.sim.backend import WorldSpec, make_backend
+    from guidefetch.sim.perturb import perturbation
+
+    monkeypatch.delenv("GUIDEFETCH_WARP_DEVICE", raising=False)
+    with pytest.raises(BackendUnavailable, match="CUDA"):
+        make_backend("warp", [WorldSpec("home", "parallel", perturbation("home", 0))])
+
+
+def test_policy_gait_is_refused_with_a_clear_error():
+    from guidefetch.errors import ConfigError
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.perturb import perturbation
+
+    with pytest.raises(ConfigError, match="scripted"):
+        WarpBackend([WorldSpec("home", "parallel", perturbation("home", 0))], gait="policy:x.npz")
+
+
+def test_shared_model_serves_all_scenes_and_batched_fields_match_cpu_models():
+    import mujoco
+
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import BATCHED_FIELDS, shared_mission_model, world_model_fields
+    from guidefetch.sim.model import build_mission_model
+    from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.world import apply_perturbation_to_model
+
+    shared, per_scene = shared_mission_model(["home", "supermarket", "hospital"])
+    # only floor and pickup support remain in the worldbody: the collidable scene geometry
+    world_geoms = [shared.geom(i).name for i in range(shared.ngeom) if shared.geom_bodyid[i] == 0]
+    assert world_geoms == ["floor", "pickup_support"]
+    for scene in ("home", "supermarket", "hospital"):
+        p = perturbation(scene, 3)
+        f = world_model_fields(shared, per_scene[scene], WorldSpec(scene, "sequential", p))
+        assert set(f) == set(BATCHED_FIELDS)
+        cpu = build_mission_model(scene)           # what CpuBackend steps for this world
+        apply_perturbation_to_model(cpu, p)
+        np.testing.assert_allclose(f["body_mass"], cpu.body_mass)
+        np.testing.assert_allclose(f["body_invweight0"], cpu.body_invweight0, rtol=1e-12)
+        np.testing.assert_allclose(f["dof_invweight0"], cpu.dof_invweight0, rtol=1e-12)
+        for gi in range(shared.ngeom):            # geoms by name (the CPU model keeps visual geoms)
+            name = shared.geom(gi).name
+            # unnamed robot geoms: same order, after the (stripped) worldbody geoms
+            cg = (mujoco.mj_name2id(cpu, mujoco.mjtObj.mjOBJ_GEOM, name) if name
+                  else gi + cpu.ngeom - shared.ngeom)
+            assert cg >= 0 and cpu.geom_bodyid[cg] == shared.geom_bodyid[gi], name
+            np.testing.assert_allclose(f["geom_friction"][gi], cpu.geom_friction[cg], err_msg=name)
+            np.testing.assert_allclose(f["geom_pos"][gi], cpu.geom_pos[cg], err_msg=name)
+            np.testing.assert_allclose(f["geom_size"][gi], cpu.geom_size[cg], err_msg=name)
+        cup = mujoco.mj_name2id(shared, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
+        assert f["body_mass"][cup] == pytest.approx(p["object_mass_kg"])
+
+
+def test_shared_model_refuses_scenes_that_differ_physically(monkeypatch):
+    from guidefetch.errors import ConfigError
+    from guidefetch.sim import backend_warp as bw
+    from guidefetch.sim import model as M
+
+    real = M.mission_xml
+
+    def tampered(scene, schedule="parallel"):
+        xml = real(scene, schedule)
+        if scene == "hospital":   # a physical difference outside the batched fields
+            xml = xml.replace('impratio="10"', 'impratio="5"')
+        return xml
+
+    monkeypatch.setattr(M, "mission_xml", tampered)
+    with pytest.raises(ConfigError, match="hospital"):
+        bw.shared_mission_model(["home", "hospital"])
+
+
+# --- kernels vs numpy controllers on warp's CPU device (no mujoco_warp step involved) ----------
+@pytest.mark.skipif(not HAS_WARP, reason="needs warp importable")
+@pytest.mark.slow
+def test_control_kernel_matches_numpy_controllers():
+    import warp as wp
+
+    from guidefetch.sim import constants as C
+    from guidefetch.sim import controllers as K
+    from guidefetch.sim import warp_kernels as WK
+    from guidefetch.sim.backend_cpu import ModelIndex
+    from guidefetch.sim.backend_warp import shared_mission_model
+    from guidefetch.sim.registry import scene_geometry
+
+    wp.config.quiet = True
+    dev = "cpu"
+    scenes = ["home", "supermarket", "hospital", "home"]
+    n, ns, dt = len(scenes), 4, C.TIMESTEP_S
+    cfg = K.ControllerConfig()
+    geoms = {s: scene_geometry(s) for s in set(scenes)}
+    table = K.RouteTable([{k: v["waypoints"] for k, v in geoms[s]["routes"].items()} for s in scenes])
+    rng = np.random.default_rng(7)
+    start = {r: np.array([[geoms[s]["starts"][r]["x"], geoms[s]["starts"][r]["y"]] for s in scenes]) for r in ("guider", "fetcher")}
+    syaw = {r: np.array([geoms[s]["starts"][r]["yaw"] for s in scenes]) for r in ("guider", "fetcher")}
+    off = {r: rng.uniform(-0.01, 0.01, (n, 2)) for r in ("guider", "fetcher")}
+    tr = {r: K.RouteTransport(table, start[r], syaw[r], off[r], 0.22, cfg.turn_blend_m, cfg.yaw_rate_rps) for r in off}
+    shared, _ = shared_mission_model(scenes)
+    ix = ModelIndex(shared)
+    stand = {"guider": C.GUIDER_STAND_Q_RAD, "fetcher": C.FETCHER_STAND_Q_RAD}
+    gait = {r: K.ScriptedGait(np.tile([stand[r][j] for j in ("hip", "thigh", "calf")], 4), n, cfg.gait_stride_m,
+                              cfg.gait_thigh_amp_rad, cfg.gait_calf_amp_rad) for r in off}
+    for g in gait.values():
+        g.LEG_PHASE = ix.leg_phase
+    keys = rng.normal(size=(n, 5, 6))
+    gates = {"stage_s": 1.5, "approach_s": 2.0, "lift_s": 1.5}
+
+    A = lambda x, t=wp.float64: wp.array(np.ascontiguousarray(x), dtype=t, device=dev)  # noqa: E731
+    par = np.zeros(WK.NPAR)
+    par[[WK.P_SPEED0, WK.P_SPEED1, WK.P_BLEND, WK.P_YAWRATE, WK.P_TURNTOL, WK.P_DT, WK.P_ROOTZ0, WK.P_ROOTZ1]] = [
+        0.22, 0.22, cfg.turn_blend_m, cfg.yaw_rate_rps, 0.05, dt, 0.3, 0.5]
+    par[[WK.P_STRIDE, WK.P_THIGH_AMP, WK.P_CALF_AMP, WK.P_STAGE_S, WK.P_APPROACH_S, WK.P_LIFT_S, WK.P_CLOSE_S,
+         WK.P_OPEN_M, WK.P_CLOSED_M]] = [cfg.gait_stride_m, cfg.gait_thigh_amp_rad, cfg.gait_calf_amp_rad, 1.5, 2.0, 1.5,
+                                         0.6, C.GRIPPER_OPEN_M, C.GRIPPER_CLOSED_M - 0.012]
+    st = dict(t_route=A(np.full((n, 2), -1, np.int32), wp.int32), t_s=A(np.zeros((n, 2))),
+              t_xy=A(np.stack([start["guider"] + off["guider"], start["fetcher"] + off["fetcher"]], 1)),
+              t_yaw=A(np.stack([syaw["guider"], syaw["fetcher"]], 1)), travelled=A(np.zeros((n, 2))),
+              phase=A(np.zeros((n, 2))))
+    ctrl = wp.zeros((n, shared.nu), dtype=wp.float32, device=dev)
+    mocap_seq, progress = A(np.zeros((n, ns, 14))), A(np.zeros((n, ns, 2)))
+    snap = A(np.zeros((n, ns, 23)))
+    qpos = wp.zeros((n, shared.nq), dtype=wp.float32, device=dev)
+    fixed = [A(par), A(table.waypoints), A(table.cum_m), A(table.count.astype(np.int32), wp.int32),
+             A(np.nan_to_num(table.length_m)), A(np.stack([off["guider"], off["fetcher"]], 1)),
+             A(np.array([[stand[r][j] for j in ("hip", "thigh", "calf")] for r in ("guider", "fetcher")])),
+             A(ix.leg_phase), A(np.stack([ix.leg_act["guider"], ix.leg_act["fetcher"]]).astype(np.int32), wp.int32),
+             A(ix.arm_act.astype(np.int32), wp.int32), A(ix.finger_act.astype(np.int32), wp.int32), A(keys), snap, ns]
+    sync_st = [A(np.zeros(n, np.int32), wp.int32), A(np.zeros((n, 3))), A(np.zeros((n, 4))),
+               A(np.ones(n, np.int32), wp.int32), wp.zeros((n, shared.nq), dtype=wp.float32, device=dev), qpos]
+
+    class Fake:     # the CPU backend's arm law without building a CpuBackend
+        exec_cfg = gates
+        grasp_cfg = __import__("guidefetch.sim.grasp", fromlist=["GraspConfig"]).GraspConfig()
+        cfg = K.ControllerConfig()
+        arm = {k: keys[:, i] for i, k in enumerate(("stow", "stage", "pregrasp", "grasp", "lift"))}
+
+    from guidefetch.sim.backend_cpu import CpuBackend
+
+    # a schedule of modes exercising every branch: route moves (incl. reversal turns), arm phases
+    plan = ([(K.MOVE, 3, K.NAVIGATE, 0, K.MOVE)] * 120 + [(K.STAGE, -1, K.IDLE, -1, K.STAGE)] * 30 +
+            [(K.APPROACH, -1, K.IDLE, -1, K.APPROACH)] * 30 + [(K.CLOSE, -1, K.IDLE, -1, K.CLOSE)] * 10 +
+            [(K.LIFT, -1, K.IDLE, -1, K.LIFT)] * 20 + [(K.CARRY, 4, K.NAVIGATE, 0, K.CARRY)] * 120)
+    elapsed = 0.0
+    prev = None
+    moved = np.zeros(n, bool)
+    for t, (fmode, froute, gmode, groute, arm_mode) in enumerate(plan):
+        elapsed = 0.0 if prev != arm_mode else elapsed + ns * dt
+        prev = arm_mode
+        mode = np.array([[gmode, fmode]] * n, np.int32)
+        route = np.array([[groute, froute]] * n, np.int32)
+        el = np.full((n, 2), elapsed)
+        cmd = np.zeros((n, WK.NCMD))
+        cmd[:, 0:2], cmd[:, 2:4], cmd[:, 4:6], cmd[:, 6] = mode, route, el, 1.0
+        wp.launch(WK.control_tick, dim=n, inputs=[A(cmd)] + fixed + list(st.values()) + sync_st +
+                  [mocap_seq, progress, ctrl], device=dev)
+        for r, k in (("guider", 0), ("fetcher", 1)):
+            before = tr[r].xy.copy()
+            xy, yaw, prog = tr[r].advance(mode[:, k], route[:, k], ns, dt)
+            step = np.linalg.norm(tr[r].xy - before, axis=1)
+            legs = gait[r].targets(step > 0, step)
+            ms = mocap_seq.numpy()
+            np.testing.assert_allclose(ms[:, :, 7 * k:7 * k + 2], xy, atol=1e-9, err_msg=f"tick {t} {r} xy")
+            np.testing.assert_allclose(ms[:, :, 7 * k + 3], np.cos(yaw / 2), atol=1e-9, err_msg=f"tick {t} {r} yaw")
+            np.testing.assert_allclose(progress.numpy()[:, :, k], prog, atol=1e-12, err_msg=f"tick {t} {r} progress")
+            np.testing.assert_allclose(ctrl.numpy()[:, ix.leg_act[r]], legs, atol=1e-5, err_msg=f"tick {t} {r} gait")
+        qa, qg = CpuBackend._arm_targets(Fake(), mode[:, 1], el[:, 1])
+        np.testing.assert_allclose(ctrl.numpy()[:, ix.arm_act], qa, atol=1e-5, err_msg=f"tick {t} arm")
+        np.testing.assert_allclose(ctrl.numpy()[:, ix.finger_act[0]], qg, atol=1e-6, err_msg=f"tick {t} fingers")
+        moved |= tr["fetcher"].s_m > 0
+    assert moved.all()   # the fetcher really moved along a route in every world
+
+
+# --- cross-backend report ------------------------------------------------------------------------
+def _rec(eid, success, gate=None, rise=0.05):
+    return {"episode_id": eid, "success": success, "first_failed_gate": gate, "failed_checks": [gate] if gate else [],
+            "makespan_s": 100.0 if success else None, "sim_time_s": 100.0,
+            "terminal": {k: success for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},
+            "lift": {"peak_rise_m": rise, "retained_rise_m": rise, "contact_fraction": 1.0, "final_contact": True,
+                     "min_separation_m": 0.04, "max_tilt_deg": 2.0, "max_grasp_ref_distance_m": 0.01}}
+
+
+def test_cross_backend_compare_lists_every_disagreement_with_differing_gates():
+    sys.path.insert(0, "tools")
+    import cross_backend as xb
+
+    cpu = {f"e{i}": _rec(f"e{i}", True) for i in range(20)}
+    warp = {k: dict(v) for k, v in cpu.items()}
+    warp["e3"] = _rec("e3", False, "lift.peak_rise", rise=0.02)
+    warp["e5"] = _rec("e5", True, rise=0.0501)
+    rep = xb.compare(cpu, warp)
+    assert rep["episodes"] == 20 and rep["agree"] == 19
+    assert rep["agreement_rate"] == pytest.approx(0.95) and rep["meets_target"]
+    (d,) = rep["disagreements"]
+    assert d["episode_id"] == "e3"
+    assert d["differences"]["lift.peak_rise_m"] == [0.05, 0.02]
+    assert d["differences"]["first_failed_gate"] == [None, "lift.peak_rise"]
+    assert rep["max_abs_diff_agreeing"]["peak_rise_m"] == pytest.approx(1e-4)
+    warp["e7"] = _rec("e7", False, "hold.tilt")
+    rep = xb.compare(cpu, warp)
+    assert not rep["meets_target"] and len(rep["disagreements"]) == 2
+    assert "e7" in xb.to_markdown(rep)
+
+
+# --- bench command ----------------------------------------------------------------------------------
+def test_bench_paper_cycle_covers_the_paper_set_and_wraps():
+    from guidefetch.commands.bench import paper_cycle
+
+    eps = paper_cycle(365)
+    assert len({e.key for e in eps[:360]}) == 360
+    assert eps[360] == eps[0]
+    assert {e.scene for e in eps[:3]} == {"home", "supermarket", "hospital"}
+
+
+def test_bench_rejects_bad_worlds():
+    r = subprocess.run([sys.executable, "-m", "guidefetch.cli", "bench", "--worlds", "0"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 1 and "--worlds" in r.stderr + r.stdout
+
+
+# --- GPU: the warp backend against the CPU backend ----------------------------------------------------
+@pytest.mark.gpu
+@pytest.mark.skipif(not _cuda(), reason="needs a CUDA GPU with warp + mujoco_warp")
+def test_gpu_ticks_match_cpu_backend():
+    from guidefetch import _core
+    from guidefetch.runs import Episode
+    from guidefetch.sim.backend import WorldSpec, make_backend
+    from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.runner import registry_ids, scripted_plans
+
+    eps = [Episode(s, 1, "scripted", sch) for s in ("home", "hospital") for sch in ("sequential", "parallel")]
+    plans = scripted_plans(eps)
+    gates = json.loads(_core.gate_config_json())
+    snaps = {}
+    for name in ("cpu", "warp"):
+        be = make_backend(name, [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps])
+        be.set_executor_config(gates)
+        ids = [registry_ids(e.scene) for e in eps]
+        ex = _core.Executor([plans[e.key].compiled for e in eps], [e.schedule for e in eps], [i["pickup"] for i in ids],
+                            [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
+                            np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+        be.stabilize()
+        cmd, out = ex.commands(), []
+        for _ in range(200):
+            s = be.tick(cmd).copy()
+            out.append(s)
+            cmd = ex.step(s)
+        snaps[name] = np.array(out)
+    diff = np.abs(snaps["cpu"] - snaps["warp"]).max()
+    assert diff < 1e-3, diff
