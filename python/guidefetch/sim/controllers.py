@@ -88,14 +88,15 @@ class RouteTable:
         end[self.count == 0] = np.nan
         return end
 
-    def sample(self, route: np.ndarray, s_m: np.ndarray, blend_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Position ``(..., 2)`` and heading ``(...)`` at arc length ``s_m`` on ``route`` per world.
+    def sample(self, worlds: np.ndarray, route: np.ndarray, s_m: np.ndarray,
+               blend_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position ``(m, k, 2)`` and heading ``(m, k)`` at arc length ``s_m`` on ``route``.
 
-        ``route`` is ``(nworld,)``; ``s_m`` is ``(nworld, k)``. Heading is the segment direction,
-        blended linearly over ``blend_m`` around each interior waypoint (no heading jumps).
+        ``worlds`` (m,) are world indices into the table, ``route`` (m,) their route ids, ``s_m``
+        (m, k). Heading is the segment direction, blended over ``blend_m`` before each interior
+        waypoint (no heading jumps).
         """
-        nworld = route.shape[0]
-        w = np.arange(nworld)
+        w = np.asarray(worlds)
         wp = self.waypoints[w, route]                       # (nworld, W, 2)
         cum = self.cum_m[w, route]                          # (nworld, W)
         L = self.length_m[w, route]
@@ -167,12 +168,12 @@ class RouteTransport:
             L = self.table.length_m[idx, r]
             s, cur = self.s_m[idx].copy(), self.yaw[idx].copy()
             for k in range(nsub):          # substeps (4), not worlds
-                _, hd = self.table.sample(r, s[:, None], self.blend)
+                _, hd = self.table.sample(idx, r, s[:, None], self.blend)
                 err = np.angle(np.exp(1j * (hd[:, 0] - cur)))
                 turning = np.abs(err) > self.turn_tol
                 cur = cur + np.clip(err, -self.yaw_rate * dt, self.yaw_rate * dt)
                 s = np.where(turning, s, np.minimum(s + self.speed * dt, L))
-                pos, hd2 = self.table.sample(r, s[:, None], self.blend)
+                pos, hd2 = self.table.sample(idx, r, s[:, None], self.blend)
                 cur = np.where(turning, cur, hd2[:, 0])
                 xy[idx, k] = pos[:, 0] + self.offset_xy[idx]
                 yaw[idx, k] = cur
