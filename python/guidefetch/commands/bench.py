@@ -96,7 +96,10 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
                         np.ascontiguousarray(be.route_end_xy()), be.dt_s)
     build_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    be.stabilize()
+    if backend == "warp" and physics_only:
+        be.stabilize(keyframes=False)          # the arm never moves in a physics-only measurement
+    else:
+        be.stabilize()
     stabilize_s = time.perf_counter() - t1
     lat = (be.physics_step_latency_s(repeats) if backend == "warp" else _cpu_physics_latency(be, repeats))
     out = {"backend": backend, "worlds": n, "nsub": be.nsub, "build_s": build_s, "stabilize_s": stabilize_s,
@@ -107,6 +110,7 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         out["solver_niter_mean"] = float(np.mean(niter))
         out["solver_niter_max"] = int(np.max(niter))
         out["nacon"] = int(be.d.nacon.numpy()[0])
+    out["keyframes_s"] = getattr(be, "keyframes_s", None)
     if physics_only:
         return out
     commands = ex.commands()

@@ -364,42 +364,35 @@ class WarpBackend:
         wp.capture_launch(g)
 
     # -- interface --------------------------------------------------------------------------------
-    def stabilize(self) -> None:
+    def stabilize(self, keyframes: bool = True) -> None:
         """Settle all worlds with standing controls (as CpuBackend.stabilize), then solve the grasp
-        keyframes per world on the CPU from the settled state and upload them."""
+        keyframes per world on the CPU from the settled state and upload them (``keyframes=False``:
+        physics-only benchmarks, which never run the arm)."""
         wp = self.wp
         n_ticks = max(1, int(round(self.cfg.stabilization_s / (self.dt_s * self.nsub))))
         for _ in range(n_ticks):
             self._run("phys")      # the first call runs eagerly (compiles) and captures; capture does not step
         wp.synchronize_device(self.device)
         self.steps_total += n_ticks * self.nsub * self.nworld
-        self._grasp_keyposes()
+        if keyframes:
+            t0 = time.perf_counter()
+            self._grasp_keyposes()
+            self.keyframes_s = time.perf_counter() - t0
         self.time_s = 0.0
         self.clock.zero_()
 
     def _grasp_keyposes(self) -> None:
-        from guidefetch.sim.grasp import plan_grasp
-
         mjm, ix = self.mjm, self.ix
         qpos = self.d.qpos.numpy().astype(np.float64)
         mpos, mquat = self.d.mocap_pos.numpy().astype(np.float64), self.d.mocap_quat.numpy().astype(np.float64)
-        keys = ("stow", "stage", "pregrasp", "grasp", "lift")
-        out = np.zeros((self.nworld, 5, 6))
-        self.ik_err_m = np.zeros(self.nworld)
-        d = mujoco.MjData(mjm)
         k = ix.mocap["fetcher"]
-        for i, w in enumerate(self.worlds):       # setup only (IK once per world), not in the tick loop
-            d.qpos[:] = qpos[i]
-            d.mocap_pos[:], d.mocap_quat[:] = mpos[i], mquat[i]
+        for i, w in enumerate(self.worlds):       # the fetcher root at its (perturbed) pickup stop pose
             stop = self.geoms[w.scene]["pickup"]["fetcher_stop"]
             off = self.offset_xy[i, 1]
-            d.mocap_pos[k] = (stop["x"] + off[0], stop["y"] + off[1], self.root_z["fetcher"])
-            d.mocap_quat[k] = K.yaw_to_quat(np.array(stop["yaw"]))
-            plan = plan_grasp(mjm, d, self.grasp_cfg)
-            for j, key in enumerate(keys):
-                out[i, j] = getattr(plan, key)
-            self.ik_err_m[i] = plan.ik_pos_err_m
-        self.arm_keys = out
+            mpos[i, k] = (stop["x"] + off[0], stop["y"] + off[1], self.root_z["fetcher"])
+            mquat[i, k] = K.yaw_to_quat(np.array(stop["yaw"]))
+        out, err = _solve_keyframes(mjm, self.grasp_cfg, qpos, mpos, mquat)
+        self.arm_keys, self.ik_err_m = out, err
         self.arm_key.assign(out)
 
     def _pack_commands(self, commands: dict[str, np.ndarray]) -> None:
@@ -450,3 +443,42 @@ class WarpBackend:
     def paths_m(self) -> dict[str, np.ndarray]:
         t = self.travelled.numpy()
         return {"guider": t[:, 0], "fetcher": t[:, 1]}
+
+
+# --- grasp keyframes (setup only): C MuJoCo IK per world, fanned out over CPU processes -------------
+_KF: dict = {}
+
+
+def _kf_chunk(rows: range):
+    from guidefetch.sim.grasp import plan_grasp
+
+    mjm, cfg, qpos, mpos, mquat = (_KF[k] for k in ("mjm", "cfg", "qpos", "mpos", "mquat"))
+    d = mujoco.MjData(mjm)
+    out = np.zeros((len(rows), 5, 6))
+    err = np.zeros(len(rows))
+    for j, i in enumerate(rows):
+        d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = qpos[i], mpos[i], mquat[i]
+        plan = plan_grasp(mjm, d, cfg)
+        out[j] = [plan.stow, plan.stage, plan.pregrasp, plan.grasp, plan.lift]
+        err[j] = plan.ik_pos_err_m
+    return out, err
+
+
+def _solve_keyframes(mjm, cfg, qpos, mpos, mquat) -> tuple[np.ndarray, np.ndarray]:
+    """``(nworld, 5, 6)`` keyframes (stow, stage, pregrasp, grasp, lift) and IK position errors.
+    IK is pure CPU work (~50 ms a world); with many worlds it runs in forked processes (they never
+    touch the GPU), falling back to one process if forking is unavailable."""
+    import multiprocessing as mp
+
+    _KF.update(mjm=mjm, cfg=cfg, qpos=qpos, mpos=mpos, mquat=mquat)
+    n = qpos.shape[0]
+    nproc = min(os.cpu_count() or 1, max(1, n // 16))
+    try:
+        if nproc > 1 and "fork" in mp.get_all_start_methods():
+            chunks = [range(a, min(n, a + -(-n // nproc))) for a in range(0, n, -(-n // nproc))]
+            with mp.get_context("fork").Pool(len(chunks)) as pool:
+                parts = pool.map(_kf_chunk, chunks)
+            return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+        return _kf_chunk(range(n))
+    finally:
+        _KF.clear()
