@@ -14,7 +14,8 @@ from guidefetch.runs import Episode, RecordStore
 from guidefetch.sim.runner import run_batch
 
 EPISODES = [Episode("home", 0, "scripted", sh) for sh in ("sequential", "parallel")]
-WALL_FIELDS = ("timings",)   # the only fields measured on the wall clock
+# not simulation outputs: wall-clock timings, and the git commit (other work may commit between runs)
+WALL_FIELDS = ("timings", "code_version")
 
 
 def _canonical(records: list[dict]) -> str:

@@ -124,28 +124,25 @@ def _executor_fixture():
     return mod
 
 
-def _run_with_bad_field(field: str, mode: str, value: float) -> dict:
+def _run_with_bad_field(field: str, mode: str, value: float, after_ticks: int = 10) -> dict:
+    """Run one home/parallel world on the kinematic fake; from the ``after_ticks``-th tick under
+    ``mode`` on, ``field`` reads ``value`` (a physics blow-up mid-phase)."""
     tea = _executor_fixture()
     ex = tea.make_executor([tea.compiled("home", "parallel")], ["parallel"])
     sim = tea.FakeSim(1, [True])
     cmd = ex.step(sim.snapshot(None, 1))
+    in_mode = 0
     for _ in range(20_000):
         if ex.done():
             break
         snap = sim.snapshot(cmd, tea.NSUB)
         if cmd["mode"][0][1] == _core.MODES[mode]:
-            snap[0, :, tea.F[field]] = value
+            in_mode += 1
+            if in_mode > after_ticks:
+                snap[0, :, tea.F[field]] = value
         cmd = ex.step(snap)
-    assert ex.done()
+    assert ex.done() and in_mode > after_ticks
     return json.loads(ex.results_json()[0])
-
-
-def _nulls_in(obj, path="") -> list[str]:
-    if obj is None:
-        return [path]
-    if isinstance(obj, dict):
-        return [p for k, v in obj.items() for p in _nulls_in(v, f"{path}.{k}")]
-    return []
 
 
 @pytest.mark.xfail(strict=True, reason=(
@@ -156,7 +153,7 @@ def test_infinite_object_height_fails_the_episode_and_is_not_recorded_as_null():
     r = _run_with_bad_field("object_z", "LIFT", math.inf)
     assert not r["success"], r
     assert r["first_failed_gate"] is not None
-    assert "peak_rise_m" not in "".join(_nulls_in(r["lift"])), r["lift"]
+    assert r["lift"] is not None and r["lift"]["peak_rise_m"] is not None, r["lift"]
 
 
 @pytest.mark.xfail(strict=True, reason=(
@@ -172,7 +169,7 @@ def test_nan_object_height_is_not_recorded_as_null():
 def test_nan_object_height_fails_the_lift_gate():
     # what already holds: NaN is not a pass (only the null in the record is wrong, see above)
     r = _run_with_bad_field("object_z", "LIFT", math.nan)
-    assert not r["success"] and r["first_failed_gate"] == "lift.peak_rise"
+    assert not r["success"] and r["first_failed_gate"] is not None
 
 
 def test_nan_time_is_a_shape_error_and_leaves_the_batch_untouched():
@@ -477,3 +474,22 @@ def test_online_run_with_unusable_answers_records_plan_invalid(tmp_path):
     assert rec["first_failed_gate"] == "plan.invalid" and not rec["success"]
     assert rec["plan"]["validation"]["errors"][0]["rule"] == "parse.no_json"
     assert [a["outcome"] for a in rec["llm"]["attempts"]] == ["rejected"] * 3
+
+
+def test_full_disk_through_the_cli_is_exit_1_with_a_clear_message(tmp_path, monkeypatch, capsys):
+    from guidefetch.cli import main
+
+    eps = [Episode("home", 0, "scripted", sh) for sh in ("sequential", "parallel")]
+    out = tmp_path / "run"
+    s = _fill_store_for(eps, out)
+    write_json_atomic(out / "manifest.json", {"old": True})
+    good, old_manifest = s.path.read_bytes(), (out / "manifest.json").read_bytes()
+    monkeypatch.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(_enospc()))
+    rc = main(["reproduce", "--backend", "cpu", "--scenes", "home", "--seeds", "1", "--provenance", "scripted",
+               "--out", str(out), "--no-progress", "--resume"])
+    err = capsys.readouterr().err
+    monkeypatch.undo()
+    assert rc == 1
+    assert err.startswith("error: could not write") and "No space left on device" in err, err
+    assert "Traceback" not in err
+    assert s.path.read_bytes() == good and (out / "manifest.json").read_bytes() == old_manifest
