@@ -1,6 +1,7 @@
 """``guidefetch sweep``: gate-threshold variants x episodes, locally or sharded across Ray workers."""
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 
@@ -35,8 +36,10 @@ def run(args) -> int:
     cfg = load_config(args.config, backend=args.backend, scenes=args.scenes, seeds=args.seeds,
                       provenance=args.provenance, schedules=args.schedules)
     out = Path(args.out) if args.out else Path("runs") / "sweeps" / cfg.name
-    summary = run_sweep(cfg, out, use_ray=args.ray is not None, ray_address=args.ray, workers=args.workers,
-                        shard_size=args.shard_size, resume=args.resume, progress=not args.no_progress)
+    # Ray prints cluster events (e.g. "(raylet) A worker died") to stdout; stdout carries only the summary
+    with contextlib.redirect_stdout(sys.stderr):
+        summary = run_sweep(cfg, out, use_ray=args.ray is not None, ray_address=args.ray, workers=args.workers,
+                            shard_size=args.shard_size, resume=args.resume, progress=not args.no_progress)
     summary["out"] = str(out)
     if summary["missing"] == 0 and not args.no_analysis:
         from guidefetch.sweep.analysis import write_sweep_tables

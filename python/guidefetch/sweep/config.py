@@ -162,8 +162,17 @@ def _seeds(value) -> list[int]:
 
 
 def parse_config(data: dict, source: str | None = None) -> SweepConfig:
-    """Validate a sweep document (the parsed TOML/JSON object)."""
+    """Validate a sweep document (the parsed TOML/JSON object); errors name the file."""
     where = source or "sweep config"
+    try:
+        return _parse(data, where, source)
+    except ConfigError as e:
+        if str(e).startswith(f"{where}:"):
+            raise
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def _parse(data: dict, where: str, source: str | None) -> SweepConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a table/object at the top level, found {type(data).__name__}")
     extra = sorted(set(data) - _KEYS)
@@ -193,7 +202,7 @@ def parse_config(data: dict, source: str | None = None) -> SweepConfig:
     for k, vals in grid.items():
         if not isinstance(vals, list) or not vals:
             raise ConfigError(f"{where}: grid.{k}: expected a non-empty list of values, found {vals!r}")
-        normalize_overrides({k: vals[0]}, defaults, f"grid.{k}")  # key check
+        normalize_overrides({k: vals[0]}, defaults, "grid")  # key check
         axes[k] = [_number(v, f"grid.{k}") for v in vals]
     combos: list[dict] = []
     if data.get("include_paper", True):

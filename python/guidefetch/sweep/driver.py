@@ -162,7 +162,7 @@ def _run_ray(cfg: SweepConfig, todo, merged: MergedRecords, staging_root: Path, 
         threads = cfg.cpus_per_worker if cfg.backend == "cpu" else None
         pending = {task.remote(s, {vid: variants[vid] for vid in s.by_variant()}, str(staging_root),
                                cfg.backend, cfg.gait, threads): s for s in shards}
-        failures, shard_walls = [], []
+        failures, shard_walls, shard_pids = [], [], {}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
@@ -177,10 +177,12 @@ def _run_ray(cfg: SweepConfig, todo, merged: MergedRecords, staging_root: Path, 
                     continue
                 n = merged.commit_all(result["records"])
                 shard_walls.append(result["wall_s"])
+                shard_pids[s.id] = result["pid"]
                 _log(progress, f"{s.id}: {len(result['records'])} records ({n} new) in {result['wall_s']:.1f} s "
                                f"[pid {result['pid']} on {result['host']}]")
                 shutil.rmtree(staging_root / s.id, ignore_errors=True)
-        return {"workers": n_workers, "shards": len(shards), "failures": failures, "shard_wall_s": shard_walls}
+        return {"workers": n_workers, "shards": len(shards), "failures": failures, "shard_wall_s": shard_walls,
+                "shard_pids": shard_pids}
     finally:
         if started:
             ray.shutdown()
