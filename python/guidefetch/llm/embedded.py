@@ -102,10 +102,15 @@ class EmbeddedChatClient:
             grammar = self._grammar(schema) if schema is not None else None
             # create_chat_completion cannot be interrupted; max_tokens bounds one generation and the
             # deadline is checked before each attempt (a finished generation is kept, never dropped)
-            out = self.llama.create_chat_completion(
-                messages=list(messages), temperature=self.config.temperature, top_k=1,
-                seed=self.config.sampling_seed, max_tokens=max_tokens, grammar=grammar,
-            )
+            try:
+                out = self.llama.create_chat_completion(
+                    messages=list(messages), temperature=self.config.temperature, top_k=1,
+                    seed=self.config.sampling_seed, max_tokens=max_tokens, grammar=grammar,
+                )
+            except ValueError as e:  # llama-cpp-python: prompt longer than the context window
+                raise LLMRequestError(str(e), [{"rule": "llm.context", "message": (
+                    f"embedded model (n_ctx {self.config.embedded_n_ctx}) refused the request: {e}")}],
+                    time.monotonic() - started) from None
         latency = time.monotonic() - started
         choice = out["choices"][0]
         usage = out.get("usage") or {}
