@@ -29,7 +29,7 @@ def main() -> None:
 
     from guidefetch.runs import RecordStore, episode_list
     from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.backend_cpu import SPEC_CTRL, SPEC_MOCAP, CpuBackend
+    from guidefetch.sim.backend_cpu import CpuBackend
     from guidefetch.sim.perturb import perturbation
     from guidefetch.sim.runner import run_batch
 
@@ -51,7 +51,7 @@ def main() -> None:
     ticks = int(np.ceil(steps / (n * ns)))
     t1 = time.perf_counter()
     for _ in range(ticks):
-        state, _ = be._pool.rollout(be.models, be._datas, be.state, ctrl, control_spec=SPEC_CTRL | SPEC_MOCAP, nstep=ns)
+        state, _ = be._rollout(np.arange(n), ctrl)
         be.state[:] = state[:, -1]
     raw_s = time.perf_counter() - t1
     raw_steps = ticks * n * ns

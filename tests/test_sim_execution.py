@@ -162,3 +162,12 @@ def test_analysis_tables_trace_to_real_records(tmp_path):
     assert row["pairs"] == len(common)
     assert row["seq_makespan_s"] == pytest.approx(sum(seq) / len(seq), rel=1e-12)
     assert res.timings_s["statistics"] < 5.0
+
+
+def test_mixed_scene_batch_equals_each_world_alone(tmp_path):
+    """Worlds of different scenes (different model sizes) in one batch behave as when run alone."""
+    hosp = Episode("hospital", 3, "scripted", "parallel")
+    both = _run(tmp_path, [HOME_PAR, hosp], name="both")
+    alone = _run(tmp_path, [hosp], name="alone")
+    assert _strip(both[hosp.key]) == _strip(alone[hosp.key])
+    assert alone[hosp.key]["success"], alone[hosp.key]["first_failed_gate"]

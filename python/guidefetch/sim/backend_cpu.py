@@ -98,7 +98,10 @@ class CpuBackend:
         self.nctrl = mujoco.mj_stateSize(m0, SPEC_CTRL | SPEC_MOCAP)
         self.nsens = m0.nsensordata
         self.nthread = nthread or max(1, min(os.cpu_count() or 1, n))
-        self._datas = [mujoco.MjData(m0) for _ in range(self.nthread)]
+        # rollout needs MjData of the same size signature as each model: scenes differ in ngeom,
+        # so each scene has its own thread datas and is stepped in its own rollout call per tick
+        self.scene_of = np.array([w.scene for w in worlds])
+        self._datas_by_scene = {sc: [mujoco.MjData(base[sc]) for _ in range(self.nthread)] for sc in base}
         self._pool = mujoco.rollout.Rollout(nthread=self.nthread)
 
         # --- routes, starts, transport -----------------------------------------------------------
@@ -135,8 +138,8 @@ class CpuBackend:
         # --- initial state -------------------------------------------------------------------------
         self.state = np.zeros((n, self.nstate))
         self.ctrl = np.zeros((n, self.nu))
-        d = self._datas[0]
         for i, (w, m) in enumerate(zip(worlds, self.models)):
+            d = self._datas_by_scene[w.scene][0]
             mujoco.mj_resetData(m, d)
             self._place(m, d, i, w)
             mujoco.mj_forward(m, d)
@@ -188,8 +191,8 @@ class CpuBackend:
         keys = ("stow", "stage", "pregrasp", "grasp", "lift")
         out = {k: np.zeros((self.nworld, 6)) for k in keys}
         self.ik_err_m = np.zeros(self.nworld)
-        d = self._datas[0]
         for i, (w, m) in enumerate(zip(self.worlds, self.models)):
+            d = self._datas_by_scene[w.scene][0]
             mujoco.mj_setState(m, d, self.state[i], SPEC_STATE)
             stop = self.geoms[w.scene]["pickup"]["fetcher_stop"]
             off = self.transport["fetcher"].offset_xy[i]
@@ -214,9 +217,17 @@ class CpuBackend:
         return blk
 
     def _rollout(self, idx: np.ndarray, control: np.ndarray):
-        models = [self.models[i] for i in idx]
-        state, sens = self._pool.rollout(models, self._datas, self.state[idx], control,
-                                         control_spec=SPEC_CTRL | SPEC_MOCAP, nstep=self.nsub)
+        state = np.empty((len(idx), self.nsub, self.nstate))
+        sens = np.empty((len(idx), self.nsub, self.nsens))
+        scenes = self.scene_of[idx]
+        for sc, datas in self._datas_by_scene.items():
+            sel = np.nonzero(scenes == sc)[0]
+            if len(sel) == 0:
+                continue
+            w = idx[sel]
+            st, se = self._pool.rollout([self.models[i] for i in w], datas, self.state[w], control[sel],
+                                        control_spec=SPEC_CTRL | SPEC_MOCAP, nstep=self.nsub)
+            state[sel], sens[sel] = st, se
         self.steps_total += len(idx) * self.nsub
         return state, sens
 
