@@ -96,12 +96,22 @@ class Trainer:
         self.threshold_wall_s = d.get("threshold_wall_s")
 
     # --- thresholds -------------------------------------------------------------------------------------
+    THRESHOLD_WINDOW = 10   # iterations: the training-curve criterion uses a running mean (single rows are noisy)
+
     def _threshold_met(self, row: dict) -> bool:
-        if self.task == "guider-nav":
-            v = row.get("metric/success_rate", float("nan"))
-            return v == v and v >= TC.NAV_SUCCESS_THRESHOLD
-        return (row.get("metric/tracking_lin_vel_frac", 0.0) >= TC.TRACKING_THRESHOLD_FRAC
-                and row.get("metric/tracking_ang_vel_frac", 0.0) >= TC.TRACKING_THRESHOLD_FRAC)
+        keys = (["metric/success_rate"] if self.task == "guider-nav"
+                else ["metric/tracking_lin_vel_frac", "metric/tracking_ang_vel_frac"])
+        thr = TC.NAV_SUCCESS_THRESHOLD if self.task == "guider-nav" else TC.TRACKING_THRESHOLD_FRAC
+        hist = self.__dict__.setdefault("_hist", [])
+        hist.append([row.get(k, float("nan")) for k in keys])
+        del hist[:-self.THRESHOLD_WINDOW]
+        if len(hist) < self.THRESHOLD_WINDOW:
+            return False
+        for j in range(len(keys)):
+            vals = [h[j] for h in hist if h[j] == h[j]]
+            if not vals or sum(vals) / len(vals) < thr:
+                return False
+        return True
 
     # --- training ---------------------------------------------------------------------------------------
     def learn(self, iterations: int, time_limit_s: float | None = None, log_every: int = 10, quiet: bool = False):
