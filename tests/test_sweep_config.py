@@ -118,3 +118,12 @@ def test_shard_ids_are_content_addressed_and_size_capped():
     with pytest.raises(ConfigError, match="--shard-size"):
         plan_shards(units, 2, max_units=0)
     assert plan_shards([], 4) == []
+
+
+def test_workers_without_ray_is_refused_before_writing(tmp_path):
+    from guidefetch.sweep.driver import run_sweep
+
+    cfg = parse_config({"name": "t", "scenes": ["home"], "seeds": 1})
+    with pytest.raises(ConfigError, match="needs --ray"):
+        run_sweep(cfg, tmp_path / "out", workers=3, progress=False)
+    assert not (tmp_path / "out").exists()

@@ -60,6 +60,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, use_ray: bool = False, ray_a
         raise ConfigError(f"{out / SWEEP_FILE} exists: pass --resume to continue that sweep, or choose a new --out")
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers: expected at least 1, found {workers}")
+    if not use_ray and workers not in (None, 1):
+        raise ConfigError(f"--workers {workers} needs --ray (the local fallback is one batch per variant)")
     out.mkdir(parents=True, exist_ok=True)
     staging_root = Path(staging) if staging else out / STAGING_DIR
     planned = {v.id: {e.key for e in cfg.episodes} for v in cfg.variants}
@@ -82,8 +84,6 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, use_ray: bool = False, ray_a
             summary |= _run_ray(cfg, todo, merged, staging_root, ray_address, workers, shard_size, progress)
             summary["harvested"] += merged.harvest(staging_root)  # salvage shards that failed for good
         else:
-            if workers not in (None, 1):
-                raise ConfigError(f"--workers {workers} needs --ray (the local fallback is one batch per variant)")
             _run_local(cfg, todo, merged, progress)
     summary["wall_s"] = time.perf_counter() - t0
     summary["written"] = merged.written if use_ray else sum(merged.counts().values()) - already - harvested
