@@ -5,6 +5,8 @@ import json
 
 import pytest
 
+import guidefetch.llm.embedded  # noqa: E402,F401  (sets OMP_WAIT_POLICY before llama_cpp loads libgomp)
+
 pytest.importorskip("llama_cpp", reason="llama-cpp-python not installed (scripts/install_llm.sh)")
 
 from guidefetch.cli import main  # noqa: E402

@@ -48,10 +48,13 @@ def find_gguf() -> Path:
     return candidates[0]
 
 
+# llama.cpp's OpenMP workers spin-wait by default; on a shared 2-core machine a descheduled
+# spinner stalls the other thread (measured: 36 s vs 7.7 s for one short completion). libgomp reads
+# this when it loads, i.e. at ``import llama_cpp``: import this module first. A user setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
 def _llama_cpp():
-    # llama.cpp's OpenMP workers spin-wait by default; on a shared 2-core machine a descheduled
-    # spinner stalls the other thread (measured: 36 s vs 7.7 s for one short completion). Must be
-    # set before the OpenMP runtime loads; an explicit user setting wins.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     try:
         import llama_cpp
