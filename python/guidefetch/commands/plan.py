@@ -16,7 +16,6 @@ be produced (unknown scene, embedded model not installed, bad configuration). 2 
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
