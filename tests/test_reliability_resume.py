@@ -50,8 +50,14 @@ def _lines(path: Path) -> int:
 
 
 def _start(out: Path, resume: bool, log: Path) -> subprocess.Popen:
-    return subprocess.Popen(_cmd(out, resume), stdout=subprocess.PIPE, stderr=open(log, "wb"),
-                            start_new_session=True, env=os.environ | {"PYTHONUNBUFFERED": "1"})
+    """stderr to ``log``, stdout (the --json summary, or the error object) to ``log`` + ``.out``."""
+    with open(log, "wb") as err, open(str(log) + ".out", "wb") as std:
+        return subprocess.Popen(_cmd(out, resume), stdout=std, stderr=err, start_new_session=True,
+                                env=os.environ | {"PYTHONUNBUFFERED": "1"})
+
+
+def _output(log: Path) -> str:
+    return (Path(str(log) + ".out").read_text() + log.read_text())[-3000:]
 
 
 def _kill(p: subprocess.Popen) -> None:
@@ -88,7 +94,7 @@ def test_sigkill_at_random_points_and_resume_loses_and_duplicates_nothing(tmp_pa
         time.sleep(POLL_S)
         assert time.monotonic() - t0 < RUN_TIMEOUT_S, "reference run took too long"
     t_ref = time.monotonic() - t0
-    assert p.returncode == 0, (tmp_path / "ref.log").read_text()[-2000:]
+    assert p.returncode == 0, _output(tmp_path / "ref.log")
     ref_records = _complete_lines_parse(ref / "records.jsonl")
     assert len(ref_records) == n_episodes and t_first is not None
 
@@ -107,8 +113,9 @@ def test_sigkill_at_random_points_and_resume_loses_and_duplicates_nothing(tmp_pa
         assert invocations <= 12, f"did not complete after {invocations - 1} resumes; kills {kills}"
         action = None
         if not kills:
-            # before the first record: somewhere in the first 10..80 % of the reference's lead time
-            deadline = start + rng.uniform(0.1, 0.8) * t_first
+            # before the first record: in the first 10..60 % of the reference's lead time (margin
+            # for a resumed run that happens to be faster than the reference)
+            deadline = start + rng.uniform(0.1, 0.6) * t_first
             while p.poll() is None and time.monotonic() < deadline:
                 time.sleep(POLL_S)
             if p.poll() is None:
@@ -126,10 +133,9 @@ def test_sigkill_at_random_points_and_resume_loses_and_duplicates_nothing(tmp_pa
                     _kill(p)
         if action is None:
             rc = p.wait(timeout=RUN_TIMEOUT_S)
-            err = log.read_text()
-            repaired_seen |= "repaired a torn last line" in err
-            assert rc == 0, err[-3000:]
-            summary = json.loads(p.stdout.read())
+            repaired_seen |= "repaired a torn last line" in log.read_text()
+            assert rc == 0, _output(log)
+            summary = json.loads(Path(str(log) + ".out").read_text())
             assert summary["records"] == n_episodes, summary
             break
         kills.append(action)
