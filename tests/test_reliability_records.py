@@ -145,10 +145,6 @@ def _run_with_bad_field(field: str, mode: str, value: float, after_ticks: int = 
     return json.loads(ex.results_json()[0])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core/src/execute.rs eval_robot Mode::Lift (max_nan into w_peak_rise_m) + gates.rs lift_passes: "
-    "+inf object_z passes the lift gate (inf >= lift_min_m) and world_result's finite() writes the "
-    "measurement as null; the world must fail with a named check instead"))
 def test_infinite_object_height_fails_the_episode_and_is_not_recorded_as_null():
     r = _run_with_bad_field("object_z", "LIFT", math.inf)
     assert not r["success"], r
@@ -156,10 +152,6 @@ def test_infinite_object_height_fails_the_episode_and_is_not_recorded_as_null():
     assert r["lift"] is not None and r["lift"]["peak_rise_m"] is not None, r["lift"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "core/src/execute.rs world_result: finite(self.w_peak_rise_m[w]) turns a NaN measurement into "
-    "null (indistinguishable from 'not reached'); non-finite snapshot values must end the world with "
-    "a named check before they enter a measurement"))
 def test_nan_object_height_is_not_recorded_as_null():
     r = _run_with_bad_field("object_z", "LIFT", math.nan)
     assert not r["success"] and r["first_failed_gate"] is not None
@@ -219,10 +211,6 @@ def test_corrupt_middle_line_is_reported_with_its_line_number_never_skipped(stor
         store.read()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "python/guidefetch/runs.py RecordStore.append: does not call repair() first, so a new store "
-    "opened on a file with a torn last line glues the new record onto the fragment (the module "
-    "docstring promises the torn line is cut before the next append; only run_batch repairs)"))
 def test_append_on_a_torn_file_repairs_first(store):
     line = json.dumps(_valid_record(5), separators=(",", ":"))
     with open(store.path, "ab") as f:
@@ -379,18 +367,48 @@ def test_enospc_partial_write_is_cut_back(store, monkeypatch):
     assert [r["seed"] for r in store.read()] == [0, 1, 2, 9]
 
 
+_DEV_FULL_CHILD = r"""
+import resource, sys, json
+from pathlib import Path
+resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))  # /dev/full reads zeros forever: bound it
+sys.path.insert(0, sys.argv[2])
+from test_reliability_records import _valid_record
+from guidefetch.errors import RecordError
+from guidefetch.runs import RecordStore, write_json_atomic
+d = Path(sys.argv[1])
+out = {}
+try:
+    RecordStore(d).append(_valid_record())
+    out["append"] = "no error"
+except RecordError as e:
+    out["append"] = str(e)
+try:
+    write_json_atomic(d / "manifest.json", {"v": 1})
+    out["manifest"] = "no error"
+except RecordError as e:
+    out["manifest"] = str(e)
+print(json.dumps(out))
+"""
+
+
 def test_dev_full_gives_enospc_as_a_record_error(tmp_path):
     if not Path("/dev/full").exists():
         pytest.skip("/dev/full not available")
+    import sys
+
     d = tmp_path / "run"
     d.mkdir()
     (d / "records.jsonl").symlink_to("/dev/full")
-    with pytest.raises(RecordError, match="No space left on device"):
-        RecordStore(d).append(_valid_record())
-    # the manifest's temp file on /dev/full: the write fails, the target is never replaced
+    # the manifest's temp file on /dev/full too: the write fails, the target is never replaced
     (d / "manifest.json.tmp").symlink_to("/dev/full")
-    with pytest.raises(RecordError, match="No space left on device"):
-        write_json_atomic(d / "manifest.json", {"v": 1})
+    # in a child with bounded memory: a store that reads its file before appending must not read
+    # a device forever (RecordStore.repair/read need an is_file() guard)
+    r = subprocess.run([sys.executable, "-c", _DEV_FULL_CHILD, str(d), str(Path(__file__).parent)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, f"records on /dev/full did not end in a RecordError: {r.stderr[-1500:]}"
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert "No space left on device" in out["append"], out
+    assert "No space left on device" in out["manifest"], out
     assert not (d / "manifest.json").exists()
 
 
@@ -428,19 +446,11 @@ def test_real_full_tmpfs(tiny_fs):
 
 # ---------------------------------------------------------------- uniqueness and plan-invalid records
 
-@pytest.mark.xfail(strict=True, reason=(
-    "python/guidefetch/runs.py RecordStore: the class docstring promises per-key uniqueness but "
-    "append() never checks the (scene, seed, provenance, schedule) key; only run_batch's todo filter "
-    "prevents duplicates"))
 def test_append_rejects_a_duplicate_episode_key(store):
     with pytest.raises(RecordError, match="home-s01-scripted-parallel"):
         store.append(_valid_record(1))
 
 
-@pytest.mark.xfail(strict=True, raises=RecordError, reason=(
-    "python/guidefetch/sim/runner.py _record (plan-invalid branch, line ~110): writes "
-    "\"segments_m\": {} but the record schema requires all five route keys (null when unused), so "
-    "check_record raises and every plan-invalid episode aborts the run"))
 def test_plan_invalid_record_passes_the_schema():
     from guidefetch.sim.perturb import perturbation
     from guidefetch.sim.runner import PlanOutcome, _record
@@ -453,11 +463,6 @@ def test_plan_invalid_record_passes_the_schema():
     assert rec["first_failed_gate"] == "plan.invalid" and rec["segments_m"] == {k: None for k in SEGMENTS}
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "python/guidefetch/sim/runner.py online_plans: passes the llm_config dict to "
-    "instantiate_online_plans (expects a ClientConfig: AttributeError 'dict' has no 'api'), reads "
-    "d['errors'] although PlanOutcome keeps them in d['validation']['errors'], and then _record's "
-    "segments_m={} fails the schema"))
 def test_online_run_with_unusable_answers_records_plan_invalid(tmp_path):
     import sys
 
