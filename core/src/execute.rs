@@ -223,6 +223,9 @@ enum Event {
     Failed(Failure),
 }
 
+/// First failed gate of a world whose snapshot held NaN or infinity.
+pub const GATE_NON_FINITE: &str = "snapshot.non_finite";
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Failure {
     Gate(&'static str),
@@ -730,6 +733,12 @@ impl Executor {
             let row = &rows[k * NFIELD..(k + 1) * NFIELD];
             let t = row[field::TIME_S];
             self.w_time_s[w] = t;
+            if row.iter().any(|v| !v.is_finite()) {
+                // A diverged or corrupted simulation passes no gate and never enters a measurement:
+                // the world ends here with a named check (measurements keep their finite frames).
+                self.fail_non_finite(w, t);
+                return;
+            }
             self.accumulate_paths(w, row);
             let mut events = [Event::None; NROBOT];
             for (r, ev) in events.iter_mut().enumerate() {
@@ -953,6 +962,22 @@ impl Executor {
                 }
             }
         }
+    }
+
+    /// End world `w` because its snapshot holds a non-finite value (gate `snapshot.non_finite`),
+    /// failing the running actions.
+    fn fail_non_finite(&mut self, w: usize, t: f64) {
+        let mut failed = false;
+        for r in 0..NROBOT {
+            if self.rb_action[w * NROBOT + r] >= 0 {
+                self.fail_action(w, r, t, Failure::Gate(GATE_NON_FINITE));
+                failed = true;
+            }
+        }
+        if !failed {
+            self.record_failure(w, GATE_NON_FINITE, None);
+        }
+        self.end_world(w, t, false);
     }
 
     fn record_failure(&mut self, w: usize, gate: &'static str, action: Option<usize>) {

@@ -214,8 +214,27 @@ pub struct RunRecord {
     pub lift: Option<LiftMeasurements>,
     pub paths_m: PathsM,
     pub segments_m: SegmentsM,
+    /// Id of the action whose gate failed first (absent or null when none failed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed_action: Option<String>,
+    /// Physics frames evaluated in the hold window.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_frames: Option<u32>,
+    /// Controller mode changes per robot with sim timestamps (stage, approach, close, lift, ...).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode_transitions: Option<Vec<ModeTransition>>,
     pub timings: Timings,
     pub code_version: String,
+}
+
+/// One controller mode change of one robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeTransition {
+    pub robot: String,
+    pub mode: String,
+    pub route: Option<String>,
+    pub time_s: f64,
 }
 
 fn rec(msg: String) -> Error {

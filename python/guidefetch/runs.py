@@ -146,36 +146,52 @@ class RecordStore:
         self.dir = Path(run_dir)
         self.path = self.dir / "records.jsonl"
         self.repaired_bytes = 0
+        self._keys: set[tuple] | None = None   # loaded (after repair) on the first append
 
     def repair(self) -> int:
-        """Cut a torn (unterminated or unparsable) last line; return the bytes removed."""
+        """Cut a torn (unterminated or unparsable) last line; return the bytes removed.
+
+        Reads only the file's tail (records are small), and leaves non-regular files (e.g. a
+        device) alone: their size says nothing about their content."""
         if not self.path.exists():
             return 0
+        import stat
+
+        st = os.stat(self.path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size == 0:
+            return 0
+        size = st.st_size
         with open(self.path, "rb+") as f:
-            data = f.read()
-            if not data:
-                return 0
-            keep = len(data)
-            if not data.endswith(b"\n"):
-                keep = data.rfind(b"\n") + 1
+            window = 1 << 16
+            while True:       # grow the tail window until it holds the last two line breaks
+                start = max(0, size - window)
+                f.seek(start)
+                tail = f.read(size - start)
+                body = tail[:-1] if tail.endswith(b"\n") else tail
+                if b"\n" in body or start == 0:
+                    break
+                window *= 4
+            if not tail.endswith(b"\n"):
+                keep = start + tail.rfind(b"\n") + 1
             else:
-                # A complete but corrupt last line (e.g. zero-filled block after a crash) is cut too.
-                start = data.rfind(b"\n", 0, len(data) - 1) + 1
+                # a complete but corrupt last line (e.g. zero-filled block after a crash) is cut too
+                last = start + body.rfind(b"\n") + 1
                 try:
-                    json.loads(data[start:])
+                    json.loads(tail[last - start:])
+                    keep = size
                 except ValueError:
-                    keep = start
-            if keep < len(data):
+                    keep = last
+            if keep < size:
                 f.truncate(keep)
                 f.flush()
                 os.fsync(f.fileno())
-                self.repaired_bytes += len(data) - keep
-                print(f"records: repaired a torn last line in {self.path} ({len(data) - keep} bytes removed)",
+                self.repaired_bytes += size - keep
+                print(f"records: repaired a torn last line in {self.path} ({size - keep} bytes removed)",
                       file=sys.stderr)
-            return len(data) - keep
+            return size - keep
 
     def read(self) -> list[dict]:
-        if not self.path.exists():
+        if not self.path.exists() or not self.path.is_file():   # a device holds no records
             return []
         out = []
         with open(self.path, encoding="utf-8") as f:
@@ -195,7 +211,16 @@ class RecordStore:
         yield from self.read()
 
     def append(self, record: dict) -> None:
+        """Append one record (fsynced). The first append of a store repairs a torn last line and
+        loads the keys on file; a second record for the same episode key is refused."""
         _check_finite(record, record.get("episode_id", "record"))
+        if self._keys is None:
+            self.repair()
+            self._keys = self.done_keys()
+        key = (record["scene"], record["seed"], record["provenance"], record["schedule"])
+        if key in self._keys:
+            raise RecordError(f"{self.path}: a record for episode {record.get('episode_id', key)} is already "
+                              f"stored (records are unique per (scene, seed, provenance, schedule))")
         line = json.dumps(record, sort_keys=True, allow_nan=False, separators=(",", ":")) + "\n"
         self.dir.mkdir(parents=True, exist_ok=True)
         before = self.path.stat().st_size if self.path.exists() else 0
@@ -214,3 +239,4 @@ class RecordStore:
             raise RecordError(
                 f"could not append to {self.path}: {e.strerror or e}; earlier records are intact "
                 f"(free space and rerun with --resume)") from e
+        self._keys.add(key)

@@ -73,6 +73,7 @@ def scripted_plans(episodes: list[Episode]) -> dict[tuple, PlanOutcome]:
 
 
 def online_plans(episodes: list[Episode], llm_config: dict | None) -> dict[tuple, PlanOutcome]:
+    """Fresh online plans (no fallback, no replay), all instantiated before the batch starts."""
     from guidefetch.llm.provenance import instantiate_online_plans
 
     if not episodes:
@@ -80,15 +81,10 @@ def online_plans(episodes: list[Episode], llm_config: dict | None) -> dict[tuple
     outcomes = instantiate_online_plans([(e.scene, e.seed, e.schedule) for e in episodes], llm_config or {})
     out = {}
     for e, o in zip(episodes, outcomes):
-        d = o if isinstance(o, dict) else o.to_json() if hasattr(o, "to_json") else dataclasses.asdict(o)
-        raw = d.get("raw") if d.get("raw") is not None else d.get("raw_response")
-        norm = d.get("normalized") or d.get("plan")
-        accepted = bool(d.get("accepted"))
-        compiled = _core.compile_plan(json.dumps(norm), e.schedule) if accepted else ""
-        out[e.key] = PlanOutcome(accepted, raw, norm if accepted else None, d.get("errors", []),
-                                 d.get("levels"), compiled, llm=d.get("llm"),
-                                 agreement_with_scripted=d.get("agreement_with_scripted"),
-                                 plan_s=float(d.get("plan_s", 0.0) or 0.0))
+        compiled = o.compiled or (_core.compile_plan(json.dumps(o.normalized), e.schedule) if o.accepted else "")
+        out[e.key] = PlanOutcome(o.accepted, o.raw, o.normalized if o.accepted else None,
+                                 o.validation.get("errors", []), o.levels, compiled if o.accepted else "",
+                                 llm=o.llm, agreement_with_scripted=o.agreement_with_scripted, plan_s=o.plan_s)
     return out
 
 
@@ -107,10 +103,12 @@ def _record(e: Episode, plan: PlanOutcome, result: dict | None, perturbation: di
         rec |= {"actions": [], "terminal": {k: False for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},
                 "success": False, "first_failed_gate": "plan.invalid", "failed_checks": ["plan.invalid"],
                 "makespan_s": None, "sim_time_s": 0.0, "lift": None,
-                "paths_m": {"guider": None, "fetcher": 0.0, "total": 0.0}, "segments_m": {}}
+                "paths_m": {"guider": None, "fetcher": 0.0, "total": 0.0},
+                "segments_m": {name: None for name in _core.ROUTES}}
     else:
         for k in ("actions", "terminal", "success", "first_failed_gate", "failed_checks", "makespan_s",
-                  "sim_time_s", "lift", "paths_m", "segments_m"):
+                  "sim_time_s", "lift", "paths_m", "segments_m", "failed_action", "hold_frames",
+                  "mode_transitions"):
             rec[k] = result.get(k)
     return json.loads(_core.check_record(json.dumps(rec)))
 
@@ -143,8 +141,6 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
     t_plan = time.perf_counter()
     plans = scripted_plans([e for e in todo if e.provenance == "scripted"])
     plans |= online_plans([e for e in todo if e.provenance == "online"], llm_config)
-    if any(e.provenance == "online" for e in todo):
-        _attach_agreement(plans, todo)
     summary["plan_wall_s"] = time.perf_counter() - t_plan
     perts = {(e.scene, e.seed): perturbation(e.scene, e.seed) for e in todo}
     t0 = time.perf_counter()
@@ -159,16 +155,6 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
     summary["ran"] = len(todo)
     summary["wall_s"] = time.perf_counter() - t0
     return summary
-
-
-def _attach_agreement(plans: dict, todo: list[Episode]) -> None:
-    """Normalized-plan agreement with the scripted reference of the same (scene, seed, schedule)."""
-    for e in todo:
-        p = plans[e.key]
-        if e.provenance != "online":
-            continue
-        ref = validated_plan(_core.scripted_plan_json(e.scene, e.schedule), e.scene, e.schedule).normalized
-        p.agreement_with_scripted = bool(p.accepted and json.dumps(p.normalized, sort_keys=True) == json.dumps(ref, sort_keys=True))
 
 
 def _simulate(eps, plans, perts, store, config, gates, controller, backend_name, version, progress, backend_kw):
