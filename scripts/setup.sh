@@ -14,7 +14,7 @@ python -m pip install -q "maturin>=1.5,<2"
 # Runtime + test dependencies from pyproject (the wheel itself is installed below).
 python -m pip install -q "numpy>=1.26" "mujoco==4.0.1" "polars>=1.0" "matplotlib>=3.8" "tqdm>=4.60" \
   "imageio>=2.30" "imageio-ffmpeg>=0.5" "pytest>=8" "scipy>=1.11" "statsmodels>=0.14" "hypothesis>=6"
-if [ "${GUIDEFETCH_SKIP_LLM:-0}" != "1" ]; then bash scripts/install_llm.sh; fi
 # Editable install of the package with the release build of the Rust core.
 maturin develop --release -q
+if [ "${GUIDEFETCH_SKIP_LLM:-0}" != "1" ]; then bash scripts/install_llm.sh; fi
 python -c "import guidefetch; print('guidefetch', guidefetch.__version__, 'ready in', '$(pwd)/.venv')"

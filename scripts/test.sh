@@ -5,6 +5,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 source .venv/bin/activate
+# Test-only extras: torch + rsl-rl + tensordict for the training smoke (CPU), ray for the sweep
+# kill test. GUIDEFETCH_SKIP_TEST_EXTRAS=1 skips them (those tests then skip cleanly).
+if [ "${GUIDEFETCH_SKIP_TEST_EXTRAS:-0}" != "1" ]; then
+  python -m pip install -q torch "rsl-rl-lib==5.5.1" tensordict "ray==2.60.0"
+fi
+export RAY_USAGE_STATS_ENABLED=0
 if command -v cargo-nextest >/dev/null 2>&1; then
   cargo nextest run --workspace --exclude guidefetch-bindings --no-fail-fast
 else
