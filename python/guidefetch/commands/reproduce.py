@@ -19,6 +19,8 @@ def add_parser(sub) -> None:
     p.add_argument("--endpoint", default=None, help="LLM endpoint for online plans (default: embedded model)")
     p.add_argument("--model", default=None, help="LLM model name")
     p.add_argument("--api", default=None, choices=["openai", "ollama"])
+    p.add_argument("--llm-max-attempts", type=int, default=None,
+                   help="attempts per online plan (rejected answers are re-asked with the messages; default 3)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
@@ -34,7 +36,8 @@ def run(args) -> int:
         gates = json.loads(args.gates) if args.gates else None
     except ValueError as e:
         raise ConfigError(f"--gates: expected a JSON object; found {args.gates!r} ({e})") from None
-    llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api)) if v}
+    llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api),
+                             ("max_attempts", args.llm_max_attempts)) if v}
     kw = {"nthread": args.threads, "gait": args.gait} if args.backend == "cpu" else {"gait": args.gait}
     summary = run_batch(episodes, args.out, backend=args.backend, resume=args.resume, llm_config=llm,
                         gate_overrides=gates, progress=not args.no_progress, backend_kw=kw)
