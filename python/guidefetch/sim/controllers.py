@@ -105,17 +105,16 @@ class RouteTable:
         # batched searchsorted: W (waypoints) is small, so a (nworld, k, W) comparison is cheap
         last_seg = np.maximum(self.count[w, route] - 2, 0)[:, None]   # padded tail has zero length
         seg = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, last_seg)
-        a = np.take_along_axis(wp, seg[..., None].repeat(2, -1), axis=1)
-        b = np.take_along_axis(wp, (seg + 1)[..., None].repeat(2, -1), axis=1)
-        c0 = np.take_along_axis(cum, seg, axis=1)
-        c1 = np.take_along_axis(cum, seg + 1, axis=1)
+        rows = np.arange(len(w))[:, None]
+        a, b = wp[rows, seg], wp[rows, seg + 1]
+        c0, c1 = cum[rows, seg], cum[rows, seg + 1]
         t = np.where(c1 > c0, (s - c0) / np.maximum(c1 - c0, 1e-12), 1.0)[..., None]
         pos = a + t * (b - a)
         d = b - a
         yaw = np.arctan2(d[..., 1], d[..., 0])
         # blend toward the next segment's heading near its start waypoint
         nxt = np.minimum(seg + 1, last_seg)
-        b2 = np.take_along_axis(wp, (nxt + 1)[..., None].repeat(2, -1), axis=1)
+        b2 = wp[rows, nxt + 1]
         d2 = b2 - b
         has_next = (np.linalg.norm(d2, axis=-1) > 1e-9) & (nxt > seg)
         yaw2 = np.arctan2(d2[..., 1], d2[..., 0])
@@ -167,17 +166,35 @@ class RouteTransport:
             r = self.route[idx]
             L = self.table.length_m[idx, r]
             s, cur = self.s_m[idx].copy(), self.yaw[idx].copy()
-            for k in range(nsub):          # substeps (4), not worlds
-                _, hd = self.table.sample(idx, r, s[:, None], self.blend)
-                err = np.angle(np.exp(1j * (hd[:, 0] - cur)))
-                turning = np.abs(err) > self.turn_tol
-                cur = cur + np.clip(err, -self.yaw_rate * dt, self.yaw_rate * dt)
-                s = np.where(turning, s, np.minimum(s + self.speed * dt, L))
-                pos, hd2 = self.table.sample(idx, r, s[:, None], self.blend)
-                cur = np.where(turning, cur, hd2[:, 0])
-                xy[idx, k] = pos[:, 0] + self.offset_xy[idx]
-                yaw[idx, k] = cur
-                progress[idx, k] = s / np.maximum(L, 1e-12)
+            _, hd0 = self.table.sample(idx, r, s[:, None], self.blend)
+            err0 = np.angle(np.exp(1j * (hd0[:, 0] - cur)))
+            # Fast path (exact): a robot aligned with its route at the tick's first substep stays
+            # aligned, because its heading is then set from the same route sample the next
+            # substep compares against; the whole tick is one batched route sample.
+            fast = np.abs(err0) <= self.turn_tol
+            if fast.any():
+                f = np.nonzero(fast)[0]
+                S = np.minimum(s[f, None] + self.speed * dt * np.arange(1, nsub + 1)[None, :], L[f, None])
+                pos, hd = self.table.sample(idx[f], r[f], S, self.blend)
+                xy[idx[f]] = pos + self.offset_xy[idx[f], None, :]
+                yaw[idx[f]] = hd
+                progress[idx[f]] = S / np.maximum(L[f, None], 1e-12)
+                s[f] = S[:, -1]
+            slow = np.nonzero(~fast)[0]      # turning in place at a route start: substep by substep
+            if len(slow):
+                ws, rs, Ls, ss, cs = idx[slow], r[slow], L[slow], s[slow], cur[slow]
+                for k in range(nsub):        # substeps (4), not worlds
+                    _, hd = self.table.sample(ws, rs, ss[:, None], self.blend)
+                    err = np.angle(np.exp(1j * (hd[:, 0] - cs)))
+                    turning = np.abs(err) > self.turn_tol
+                    cs = cs + np.clip(err, -self.yaw_rate * dt, self.yaw_rate * dt)
+                    ss = np.where(turning, ss, np.minimum(ss + self.speed * dt, Ls))
+                    pos, hd2 = self.table.sample(ws, rs, ss[:, None], self.blend)
+                    cs = np.where(turning, cs, hd2[:, 0])
+                    xy[ws, k] = pos[:, 0] + self.offset_xy[ws]
+                    yaw[ws, k] = cs
+                    progress[ws, k] = ss / np.maximum(Ls, 1e-12)
+                s[slow] = ss
             self.s_m[idx] = s
         self.xy = xy[:, -1].copy()
         self.yaw = yaw[:, -1].copy()
@@ -193,7 +210,8 @@ def yaw_to_quat(yaw: np.ndarray) -> np.ndarray:
 
 
 class ScriptedGait:
-    """Trot pattern for a 12-joint quadruped, joint order per leg (hip, thigh, calf), legs FR FL RR RL.
+    """Trot pattern for a 12-joint quadruped, joint order per leg (hip, thigh, calf); the leg order and
+    per-leg phases come from the model (``ModelIndex.LEGS``: FL FR RL RR).
 
     Phase advances with distance travelled (``stride_m`` per cycle) so the feet never slide faster
     than the transported root; diagonal pairs (FR+RL, FL+RR) swing together.
