@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="run directory (runs/NAME)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     p.add_argument("--threads", type=int, default=None, help="CPU backend threads (default: all cores)")
-    p.add_argument("--gait", default="scripted", help="'scripted' or 'policy:<path.npz>'")
+    p.add_argument("--gait", default="scripted",
+                   help="leg gait: 'scripted', 'policy' (the committed trained policies) or 'policy:<dir>'")
     p.add_argument("--gates", default=None, help="JSON object overriding gate thresholds")
     p.add_argument("--endpoint", default=None, help="LLM endpoint for online plans (default: embedded model)")
     p.add_argument("--model", default=None, help="LLM model name")
@@ -38,9 +39,12 @@ def run(args) -> int:
         raise ConfigError(f"--gates: expected a JSON object; found {args.gates!r} ({e})") from None
     llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api),
                              ("max_attempts", args.llm_max_attempts)) if v}
-    kw = {"nthread": args.threads, "gait": args.gait} if args.backend == "cpu" else {"gait": args.gait}
+    from guidefetch.sim.controllers import ControllerConfig
+
+    kw = {"nthread": args.threads} if args.backend == "cpu" else {"gait": args.gait}
     summary = run_batch(episodes, args.out, backend=args.backend, resume=args.resume, llm_config=llm,
-                        gate_overrides=gates, progress=not args.no_progress, backend_kw=kw)
+                        controller=ControllerConfig(gait=args.gait), gate_overrides=gates,
+                        progress=not args.no_progress, backend_kw=kw)
     from guidefetch.runs import RecordStore
 
     recs = [r for r in RecordStore(args.out).read()]

@@ -61,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"error: --device cuda needs mujoco-warp and warp-lang (extra 'warp'); missing {e.name!r}",
                   file=sys.stderr)
             return 1
+        if dev == "cuda":
+            dev = "cuda:0"   # torch.cuda.set_device and warp need an explicit index
     from guidefetch.train.runner import train_task
 
     try:

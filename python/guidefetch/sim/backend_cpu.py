@@ -46,6 +46,8 @@ class ModelIndex:
                                      for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
         self.leg_qadr = {r: np.array([m.jnt_qposadr[_name(m, J, f"{r}_{leg}_{j}_joint")] for leg in self.LEGS
                                       for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
+        self.leg_dadr = {r: np.array([m.jnt_dofadr[_name(m, J, f"{r}_{leg}_{j}_joint")] for leg in self.LEGS
+                                      for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
         self.arm_act = np.array([_name(m, A, f"fetcher_{j}") for j in C.ARM_JOINT_NAMES])
         self.arm_qadr = np.array([m.jnt_qposadr[_name(m, J, f"fetcher_{j}")] for j in C.ARM_JOINT_NAMES])
         self.finger_act = np.array([_name(m, A, f"fetcher_finger_{s}") for s in ("left", "right")])
@@ -76,7 +78,7 @@ class CpuBackend:
     name = "cpu"
 
     def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
-                 nthread: int | None = None, gait: str = "scripted"):
+                 nthread: int | None = None, gait: str | None = None):
         import os
 
         self.cfg = controller or K.ControllerConfig()
@@ -127,7 +129,9 @@ class CpuBackend:
 
         self.root_z = {r: stand_height_m(r) for r in ("guider", "fetcher")}
         stand = {"guider": C.GUIDER_STAND_Q_RAD, "fetcher": C.FETCHER_STAND_Q_RAD}
-        self.gait = {r: K.gait_from_config(gait, stand_q=np.tile([stand[r][j] for j in ("hip", "thigh", "calf")], 4),
+        gait = gait or self.cfg.gait
+        self.gait_kind = gait
+        self.gait = {r: K.gait_from_config(gait, robot=r, stand_q=np.tile([stand[r][j] for j in ("hip", "thigh", "calf")], 4),
                                            nworld=n, stride_m=self.cfg.gait_stride_m,
                                            thigh_amp=self.cfg.gait_thigh_amp_rad, calf_amp=self.cfg.gait_calf_amp_rad)
                      for r in ("guider", "fetcher")}
@@ -304,7 +308,12 @@ class CpuBackend:
             xy[r], yaw[r], prog[r] = self.transport[r].advance(mode[:, k], route[:, k], ns, self.dt_s)
             step = np.linalg.norm(self.transport[r].xy - before, axis=1)
             moving = step > 0
-            self.ctrl[:, ix.leg_act[r]] = self.gait[r].targets(moving, step)
+            g = self.gait[r]
+            if hasattr(g, "set_observation"):   # trained policy: give it the measured leg state
+                nq = self.models[0].nq
+                g.set_observation(joint_pos=self.state[:, 1 + ix.leg_qadr[r]],
+                                  joint_vel=self.state[:, 1 + nq + ix.leg_dadr[r]])
+            self.ctrl[:, ix.leg_act[r]] = g.targets(moving, step)
             m = ix.mocap[r]
             # mocap per substep: (nworld, nsub, 3) positions and quats
             self._mpos = getattr(self, "_mpos", np.zeros((n, ns, 2, 3)))

@@ -33,6 +33,7 @@ NROUTE = len(ROUTE_NAMES)
 class ControllerConfig:
     """Controller constants (units in names); written into every run record."""
 
+    gait: str = "scripted"               # gait slot: "scripted" | "policy" (committed) | "policy:<path>"
     guider_speed_mps: float = 0.22
     fetcher_speed_mps: float = 0.22
     turn_blend_m: float = 0.25           # heading blends over this distance around a waypoint
@@ -238,12 +239,22 @@ class ScriptedGait:
         return q.reshape(-1, 12)
 
 
-def gait_from_config(kind: str, **kw):
-    """The gait slot: ``"scripted"`` now; ``"policy:<path>"`` loads a trained policy (train/)."""
+def gait_from_config(kind: str, robot: str = "guider", **kw):
+    """The gait slot, per robot role.
+
+    ``"scripted"``: :class:`ScriptedGait`. ``"policy"``: the committed trained policy
+    ``guidefetch/policies/<robot>_gait.npz``; ``"policy:<dir or file>"``: a policy from elsewhere
+    (``<dir>/<robot>_gait.npz``). Policies are numpy-only (:mod:`guidefetch.train.policy`)."""
     if kind == "scripted":
         return ScriptedGait(**kw)
-    if kind.startswith("policy:"):
-        from guidefetch.train.policy import PolicyGait  # optional; needs exported weights only
+    if kind == "policy" or kind.startswith("policy:"):
+        from pathlib import Path
 
-        return PolicyGait(kind.split(":", 1)[1], **kw)
-    raise ValueError(f"gait: expected 'scripted' or 'policy:<path>'; found {kind!r}")
+        from guidefetch.train.policy import PolicyGait
+
+        where = Path(kind.split(":", 1)[1]) if ":" in kind else Path(__file__).resolve().parents[1] / "policies"
+        path = where / f"{robot}_gait.npz" if where.is_dir() else where
+        if not path.is_file():
+            raise ValueError(f"gait {kind!r}: expected a policy file at {path}, found none")
+        return PolicyGait(path, **kw)
+    raise ValueError(f"gait: expected 'scripted', 'policy' or 'policy:<path>'; found {kind!r}")

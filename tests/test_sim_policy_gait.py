@@ -1,0 +1,47 @@
+"""The committed trained gait policies drive the mission's legs through the gait slot (numpy only)."""
+import json
+
+import numpy as np
+import pytest
+
+from guidefetch import _core
+from guidefetch.sim import controllers as K
+from guidefetch.sim.backend import WorldSpec
+from guidefetch.sim.backend_cpu import CpuBackend
+from guidefetch.sim.perturb import perturbation
+
+
+def _leg_targets(gait: str, ticks: int = 25) -> np.ndarray:
+    be = CpuBackend([WorldSpec("home", "parallel", perturbation("home", 0))],
+                    controller=K.ControllerConfig(gait=gait), nthread=1)
+    be.set_executor_config(json.loads(_core.gate_config_json()))
+    be.stabilize()
+    cmd = {"mode": np.array([[K.NAVIGATE, K.MOVE]], dtype=np.int32),
+           "route": np.array([[0, 3]], dtype=np.int32), "mode_elapsed_s": np.zeros((1, 2)),
+           "active": np.array([True]), "sync_object": np.array([False])}
+    out = []
+    for _ in range(ticks):
+        be.tick(cmd)
+        out.append(be.ctrl[0, np.concatenate([be.ix.leg_act["guider"], be.ix.leg_act["fetcher"]])].copy())
+    return np.array(out)
+
+
+def test_committed_policies_exist_with_provenance():
+    from pathlib import Path
+
+    d = Path(K.__file__).resolve().parents[1] / "policies"
+    for name in ("guider_gait.npz", "fetcher_gait.npz", "guider_nav.npz", "PROVENANCE.md"):
+        assert (d / name).is_file(), name
+
+
+def test_policy_gait_walks_both_robots_with_finite_varying_targets():
+    pol = _leg_targets("policy")
+    scr = _leg_targets("scripted")
+    assert np.isfinite(pol).all()
+    assert pol.std(axis=0).max() > 0.02          # legs move while transported
+    assert not np.allclose(pol, scr)              # and not by the scripted pattern
+
+
+def test_unknown_gait_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="expected a policy file"):
+        K.gait_from_config(f"policy:{tmp_path}", robot="guider", stand_q=np.zeros(12), nworld=1)
