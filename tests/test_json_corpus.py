@@ -2,8 +2,8 @@
 parser (``_core.parse_json_document``): every ``y_`` file must parse, every ``n_`` file must be
 rejected, ``i_`` files may go either way; nothing panics and each file takes < 5 s.
 
-The corpus is not copied into the repo: set ``GUIDEFETCH_JSONTESTSUITE`` or place it at
-``../shared/testdata/JSONTestSuite`` relative to the repository root.
+The corpus (MIT, see its LICENSE) is vendored in ``tests/data/JSONTestSuite``;
+``GUIDEFETCH_JSONTESTSUITE`` points the test at another copy.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from guidefetch import _core
 from guidefetch.errors import PlanParseError
 
 REPO = Path(__file__).resolve().parents[1]
-SUITE = Path(os.environ.get("GUIDEFETCH_JSONTESTSUITE", REPO.parent / "shared" / "testdata" / "JSONTestSuite"))
+SUITE = Path(os.environ.get("GUIDEFETCH_JSONTESTSUITE", REPO / "tests" / "data" / "JSONTestSuite"))
 PER_FILE_LIMIT_S = 5.0
 
 
@@ -41,7 +41,7 @@ def _accepts(path: Path) -> bool:
     return ok
 
 
-def test_json_test_suite():
+def test_json_test_suite(capsys):
     files = _files()
     by = {p: [f for f in files if f.name.startswith(p)] for p in ("y_", "n_", "i_")}
     assert len(by["y_"]) >= 95 and len(by["n_"]) >= 188, {k: len(v) for k, v in by.items()}
@@ -49,7 +49,8 @@ def test_json_test_suite():
     wrong_n = [f.name for f in by["n_"] if _accepts(f)]
     i_acc = sum(_accepts(f) for f in by["i_"])
     ny, nn, ni = len(by["y_"]), len(by["n_"]), len(by["i_"])
-    print(f"JSONTestSuite: {ny - len(wrong_y)}/{ny} accepted, {nn - len(wrong_n)}/{nn} rejected, "
-          f"{ni} indeterminate handled ({i_acc} accepted, {ni - i_acc} rejected)")
+    with capsys.disabled():   # the counts belong in the CI log
+        print(f"\nJSONTestSuite: {ny - len(wrong_y)}/{ny} accepted, {nn - len(wrong_n)}/{nn} rejected, "
+              f"{ni} indeterminate handled ({i_acc} accepted, {ni - i_acc} rejected)")
     assert not wrong_y, f"valid JSON rejected: {wrong_y}"
     assert not wrong_n, f"invalid JSON accepted: {wrong_n}"
