@@ -69,6 +69,7 @@ def compare(cpu: dict[str, dict], warp: dict[str, dict]) -> dict:
             va, vb = src_a.get(k), src_b.get(k)
             if isinstance(va, (int, float)) and isinstance(vb, (int, float)):
                 spread[k] = max(spread[k], abs(float(va) - float(vb)))
+    anomalies = contact_anomalies(cpu, warp)
     n = len(common)
     rate = (n - len(disagreements)) / n if n else 0.0
     return {"episodes": n, "agree": n - len(disagreements), "agreement_rate": rate,
@@ -76,7 +77,29 @@ def compare(cpu: dict[str, dict], warp: dict[str, dict]) -> dict:
             "same_first_failed_gate_among_agreeing": same_gate,
             "success_cpu": sum(bool(cpu[e]["success"]) for e in common),
             "success_warp": sum(bool(warp[e]["success"]) for e in common),
-            "max_abs_diff_agreeing": spread, "disagreements": disagreements, "missing": missing}
+            "max_abs_diff_agreeing": spread, "disagreements": disagreements, "missing": missing,
+            "contact_anomalies": anomalies}
+
+
+def contact_anomalies(cpu: dict[str, dict], warp: dict[str, dict]) -> list[dict]:
+    """Episodes where one backend saw the gripper touch the object and the other saw no contact:
+    the bilateral-contact gate failed on one side only, or one side's hold contact fraction is 0
+    while the other's is positive (a float32 contact-detection anomaly, not a physics outcome)."""
+    out = []
+    for eid in sorted(set(cpu) & set(warp)):
+        a, b = cpu[eid], warp[eid]
+        ga, gb = a.get("first_failed_gate"), b.get("first_failed_gate")
+        fa = (a.get("lift") or {}).get("contact_fraction")
+        fb = (b.get("lift") or {}).get("contact_fraction")
+        why = None
+        if (ga == "grasp.bilateral_contact") != (gb == "grasp.bilateral_contact"):
+            why = "bilateral contact found on one backend only"
+        elif isinstance(fa, (int, float)) and isinstance(fb, (int, float)) and (fa == 0) != (fb == 0):
+            why = "zero hold contacts on one backend only"
+        if why:
+            out.append({"episode_id": eid, "why": why, "cpu_gate": ga, "warp_gate": gb,
+                        "cpu_contact_fraction": fa, "warp_contact_fraction": fb})
+    return out
 
 
 def to_markdown(rep: dict, title: str = "Cross-backend report (cpu vs warp)") -> str:
@@ -95,6 +118,13 @@ def to_markdown(rep: dict, title: str = "Cross-backend report (cpu vs warp)") ->
             lines.append(f"| {d['episode_id']} | {d['cpu_success']} | {d['warp_success']} | {vals} |")
     else:
         lines.append("No disagreements.")
+    if rep.get("contact_anomalies"):
+        lines += ["", f"**Contact-count anomalies: {len(rep['contact_anomalies'])}** (gripper touching on one "
+                  "backend, no contact on the other):", ""]
+        lines += [f"- {x['episode_id']}: {x['why']} (cpu {x['cpu_gate']}, warp {x['warp_gate']})"
+                  for x in rep["contact_anomalies"]]
+    else:
+        lines += ["", "Contact-count anomalies: none."]
     if rep["missing"]["cpu_only"] or rep["missing"]["warp_only"]:
         lines += ["", f"Missing from one run: {rep['missing']}"]
     return "\n".join(lines) + "\n"
