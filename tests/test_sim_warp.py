@@ -131,6 +131,125 @@ def test_shared_model_refuses_scenes_that_differ_physically(monkeypatch):
         bw.shared_mission_model(["home", "hospital"])
 
 
+# --- mixed-scene batch: per-world scene geometry (regression: every world had home's support) -----
+MIXED = ("home", "hospital", "supermarket")
+
+
+def _cpu_support_pose(scene: str):
+    import mujoco
+
+    from guidefetch.sim.model import build_mission_model
+
+    m = build_mission_model(scene)
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "pickup_support")
+    return d.geom_xpos[g].copy(), d.geom_xmat[g].reshape(3, 3).copy()
+
+
+def test_static_geom_poses_are_each_worlds_own_scene():
+    import mujoco
+
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import (shared_mission_model, static_geom_mask, static_geom_poses,
+                                             world_model_fields)
+    from guidefetch.sim.perturb import perturbation
+
+    shared, per_scene = shared_mission_model(MIXED)
+    f = [world_model_fields(shared, per_scene[s], WorldSpec(s, "parallel", perturbation(s, 0))) for s in MIXED]
+    n = len(MIXED)
+    q = np.tile(shared.qpos0, (n, 1))
+    mp, mq = np.tile(shared.body_pos[shared.body_mocapid >= 0], (n, 1, 1)), np.zeros((n, shared.nmocap, 4))
+    mq[..., 0] = 1.0
+    xpos, xmat = static_geom_poses(shared, np.stack([w["geom_pos"] for w in f]), np.stack([w["geom_quat"] for w in f]),
+                                   q, mp, mq)
+    g = mujoco.mj_name2id(shared, mujoco.mjtObj.mjOBJ_GEOM, "pickup_support")
+    assert static_geom_mask(shared)[g]
+    for i, s in enumerate(MIXED):
+        pos, mat = _cpu_support_pose(s)
+        np.testing.assert_allclose(xpos[i, g], pos, atol=1e-12, err_msg=s)
+        np.testing.assert_allclose(xmat[i, g], mat, atol=1e-12, err_msg=s)
+    assert np.ptp(xpos[:, g, 1]) > 1.0        # the three supports really are in different places
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+@pytest.mark.slow
+def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
+    """[home, hospital, supermarket] in one warp batch on warp's CPU device vs CpuBackend: support
+    pose on the device, settled object pose, separation sensor, arm keyframes, then a grasp with the
+    fetcher at its stop pose (bilateral pad contact while lifting, object pose)."""
+    import mujoco
+
+    from guidefetch.sim import controllers as K
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_cpu import CpuBackend
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.perturb import perturbation
+
+    ws = [WorldSpec(s, "parallel", perturbation(s, 0)) for s in MIXED]
+    gates = {"stage_s": 1.5, "approach_s": 2.0, "lift_s": 1.5}
+    wb, cb = WarpBackend(ws, device="cpu"), CpuBackend(ws)
+    g = mujoco.mj_name2id(wb.mjm, mujoco.mjtObj.mjOBJ_GEOM, "pickup_support")
+    dev_pos, dev_mat = wb.d.geom_xpos.numpy()[:, g], wb.d.geom_xmat.numpy()[:, g]
+    for i, s in enumerate(MIXED):
+        pos, mat = _cpu_support_pose(s)
+        np.testing.assert_allclose(dev_pos[i], pos, atol=1e-6, err_msg=f"{s}: device support position")
+        np.testing.assert_allclose(dev_mat[i], mat, atol=1e-6, err_msg=f"{s}: device support orientation")
+        np.testing.assert_allclose(wb.model_fields["geom_size"][i, g], _size(s), err_msg=f"{s}: support size")
+    for b in (wb, cb):
+        b.set_executor_config(gates)
+        b.stabilize()
+    ix = wb.ix
+    a, sep = ix.obj_qadr, ix.sensors["separation"][0]
+    qw, qc = wb.d.qpos.numpy()[:, a:a + 7], cb.state[:, 1 + a:1 + a + 7]
+    sw, sc = wb.d.sensordata.numpy()[:, sep], cb._sens_last[:, sep]
+    for i, s in enumerate(MIXED):
+        np.testing.assert_allclose(qw[i], qc[i], atol=1e-4, err_msg=f"{s}: settled object pose")
+        assert sw[i] == pytest.approx(sc[i], abs=1e-4), f"{s}: separation warp {sw[i]} cpu {sc[i]}"
+        kc = np.stack([cb.arm[k][i] for k in ("stow", "stage", "pregrasp", "grasp", "lift")])
+        np.testing.assert_allclose(wb.arm_keys[i], kc, atol=1e-3, err_msg=f"{s}: arm keyframes")
+        assert wb.ik_err_m[i] < 1e-3, f"{s}: IK error {wb.ik_err_m[i]} m"
+
+    # grasp trial: both backends' fetcher root jumps to its pickup stop pose (keyframes' pose)
+    stop = np.array([[wb.geoms[w.scene]["pickup"]["fetcher_stop"][k] for k in ("x", "y")] for w in ws])
+    syaw = np.array([wb.geoms[w.scene]["pickup"]["fetcher_stop"]["yaw"] for w in ws])
+    txy, tyaw = wb.t_xy.numpy(), wb.t_yaw.numpy()
+    txy[:, 1], tyaw[:, 1] = stop + wb.offset_xy[:, 1], syaw
+    wb.t_xy.assign(txy)
+    wb.t_yaw.assign(tyaw)
+    tr = cb.transport["fetcher"]
+    tr.xy[:], tr.yaw[:] = stop + tr.offset_xy, syaw
+    n, F, tick_s = len(ws), cb.fields, wb.dt_s * wb.nsub
+    out = {"cpu": [], "warp": []}
+    for mode, nt in ((K.STAGE, 38), (K.APPROACH, 50), (K.CLOSE, 30), (K.LIFT, 38)):
+        for k in range(nt):
+            cmd = {"mode": np.tile(np.array([[K.IDLE, mode]], np.int32), (n, 1)),
+                   "route": np.full((n, 2), -1, np.int32),
+                   "mode_elapsed_s": np.tile([[0.0, k * tick_s]], (n, 1)), "active": np.ones(n, bool),
+                   "sync_object": np.zeros(n, bool)}
+            out["warp"].append(wb.tick(cmd).copy())
+            out["cpu"].append(cb.tick(cmd).copy())
+    snap = {k: np.concatenate(v, 1) for k, v in out.items()}          # (n, ticks*nsub, 23)
+    lift = slice(-38 * wb.nsub, None)
+    for name, r in snap.items():
+        both = (r[:, lift, F["pad_left_contact"]] > 0) & (r[:, lift, F["pad_right_contact"]] > 0)
+        for i, s in enumerate(MIXED):
+            assert both[i].all(), f"{name} {s}: bilateral pad contact in {both[i].mean():.2f} of the lift"
+    obj = slice(F["object_x"], F["object_z"] + 1)
+    for i, s in enumerate(MIXED):
+        d = np.abs(snap["cpu"][i, :, obj] - snap["warp"][i, :, obj]).max()
+        assert d < 1e-3, f"{s}: object position warp vs cpu differs by {d} m during the grasp"
+
+
+def _size(scene: str):
+    import mujoco
+
+    from guidefetch.sim.model import build_mission_model
+
+    m = build_mission_model(scene)
+    return m.geom_size[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "pickup_support")]
+
+
 # --- kernels vs numpy controllers on warp's CPU device (no mujoco_warp step involved) ----------
 @pytest.mark.skipif(not HAS_WARP, reason="needs warp importable")
 @pytest.mark.slow

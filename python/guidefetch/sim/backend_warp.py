@@ -9,7 +9,9 @@ scene-specific geometry goes, like the per-world perturbations (object mass/iner
 friction), into batched model fields with a leading ``nworld`` dimension
 (``put_model(batch_sizes=...)``). :func:`shared_mission_model` checks that claim field by field
 and refuses to run if any other physical field differs. One model means one graph launch per tick
-instead of one per scene.
+instead of one per scene. mujoco_warp never recomputes the pose of world-welded geoms (the support)
+in its step, so their per-world ``geom_xpos``/``geom_xmat`` are written into the data once at setup
+(:func:`static_geom_poses`); batched ``geom_pos`` alone does not move them.
 
 One control tick (``tick``)::
 
@@ -47,11 +49,15 @@ from guidefetch.sim.backend_cpu import ModelIndex
 BATCHED_FIELDS = ("body_mass", "body_inertia", "body_invweight0", "body_subtreemass", "dof_invweight0",
                   "actuator_acc0", "geom_friction", "geom_pos", "geom_quat", "geom_size", "geom_aabb",
                   "geom_rbound")
-# MjModel fields that differ between scene models but never reach the dynamics: mocap bodies' default
-# poses (mocap_pos is data), the free cup body's default pose (qpos0; initial state is set), names,
-# camera, light, static BVH, and the qpos0-derived constants re-derived per world by mj_setConst.
-IGNORED_DIFFS = ("body_pos", "body_quat", "qpos0", "qpos_spring", "cam_", "light_", "name_", "bvh_",
+# MjModel fields that differ between scene models but never reach the dynamics: the free cup body's
+# default pose (qpos0; initial state is set), names, camera, light, static BVH, and the
+# qpos0-derived constants re-derived per world by mj_setConst.
+IGNORED_DIFFS = ("qpos0", "qpos_spring", "cam_", "light_", "name_", "bvh_",
                  "dof_M0", "dof_length", "stat", "names", "paths", "text_", "tex_", "mat_")
+# body_pos/body_quat may differ only for bodies whose pose is state, not model: mocap bodies
+# (mocap_pos is data) and free-joint bodies (qpos). A static body that moved between scenes would
+# carry world-static geoms whose poses mujoco_warp never recomputes (see static_geom_poses).
+BODY_POSE_FIELDS = ("body_pos", "body_quat")
 
 
 def _import_warp(device: str | None):
@@ -85,9 +91,20 @@ def shared_mission_model(scenes) -> tuple[mujoco.MjModel, dict[str, mujoco.MjMod
     stripped = {s: _strip_visual(mission_xml(s)) for s in ("home", "supermarket", "hospital")}
     ref = stripped["home"]
     allowed = set(BATCHED_FIELDS)
+    free_body = np.zeros(ref.nbody, bool)
+    free_body[ref.jnt_bodyid[ref.jnt_type == mujoco.mjtJoint.mjJNT_FREE]] = True
+    state_posed = (ref.body_mocapid >= 0) | free_body
     for s, m in stripped.items():
+        for name in BODY_POSE_FIELDS:
+            a, b = getattr(ref, name), getattr(m, name)
+            bad = np.nonzero(~state_posed & ~np.all(a == b, axis=1))[0]
+            if bad.size:
+                raise ConfigError(f"backend warp: scene {s!r} differs from 'home' in {name} of static body "
+                                  f"{ref.body(int(bad[0])).name!r}; expected differences only for mocap or "
+                                  "free bodies, so the scenes cannot share one model")
         for name in dir(ref):
-            if name.startswith("_") or name in allowed or name.startswith(IGNORED_DIFFS):
+            if (name.startswith("_") or name in allowed or name in BODY_POSE_FIELDS
+                    or name.startswith(IGNORED_DIFFS)):
                 continue
             a = getattr(ref, name, None)
             if not isinstance(a, np.ndarray):
@@ -126,6 +143,38 @@ def world_model_fields(shared: mujoco.MjModel, scene_model: mujoco.MjModel, w: W
             v = v.reshape(-1, 2, 3)
         out[f] = v
     return out
+
+
+def static_geom_poses(shared: mujoco.MjModel, geom_pos: np.ndarray, geom_quat: np.ndarray,
+                      qpos: np.ndarray, mocap_pos: np.ndarray, mocap_quat: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-world ``geom_xpos`` ``(nworld, ngeom, 3)`` and ``geom_xmat`` ``(nworld, ngeom, 3, 3)``
+    by C MuJoCo kinematics of the shared model with each world's own (batched) geom_pos/geom_quat.
+
+    Why: mujoco_warp treats geoms welded to the world (the pickup support) as static and never
+    recomputes their global pose in the step; ``make_data`` fills it once from the host model, so
+    without this every world would collide with the *shared* model's support (home's), whatever
+    its batched geom_pos says."""
+    import copy
+
+    m = copy.deepcopy(shared)
+    d = mujoco.MjData(m)
+    n = geom_pos.shape[0]
+    xpos = np.zeros((n, m.ngeom, 3))
+    xmat = np.zeros((n, m.ngeom, 3, 3))
+    for i in range(n):                          # setup only
+        m.geom_pos[:], m.geom_quat[:] = geom_pos[i], geom_quat[i]
+        d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = qpos[i], mocap_pos[i], mocap_quat[i]
+        mujoco.mj_kinematics(m, d)
+        xpos[i], xmat[i] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
+    return xpos, xmat
+
+
+def static_geom_mask(m: mujoco.MjModel) -> np.ndarray:
+    """Geoms whose pose mujoco_warp computes only in make_data (welded to the world, not under a
+    mocap root): the same test as mujoco_warp's ``_geom_local_to_global``."""
+    b = m.geom_bodyid
+    return (m.body_weldid[b] == 0) & (m.body_mocapid[m.body_rootid[b]] == -1)
 
 
 class WarpBackend:
@@ -233,6 +282,12 @@ class WarpBackend:
             self.d.ctrl.assign(self.ctrl0.astype(np.float32))
             self.d.mocap_pos.assign(self.mocap_pos0.astype(np.float32))
             self.d.mocap_quat.assign(self.mocap_quat0.astype(np.float32))
+            # world-static geoms (the scene's pickup support): their global pose per world
+            xpos, xmat = static_geom_poses(mjm, self.model_fields["geom_pos"], self.model_fields["geom_quat"],
+                                           self.qpos0, self.mocap_pos0, self.mocap_quat0)
+            self.geom_xpos0, self.geom_xmat0 = xpos, xmat
+            self.d.geom_xpos.assign(xpos.astype(np.float32))
+            self.d.geom_xmat.assign(xmat.astype(np.float32))
 
     def _alloc(self, start, syaw) -> None:
         wp, n, ns, ix, WK = self.wp, self.nworld, self.nsub, self.ix, self.WK
