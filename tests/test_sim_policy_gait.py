@@ -11,7 +11,7 @@ from guidefetch.sim.backend_cpu import CpuBackend
 from guidefetch.sim.perturb import perturbation
 
 
-def _leg_targets(gait: str, ticks: int = 25) -> np.ndarray:
+def _leg_targets(gait: str, ticks: int = 25, backend: list | None = None) -> np.ndarray:
     be = CpuBackend([WorldSpec("home", "parallel", perturbation("home", 0))],
                     controller=K.ControllerConfig(gait=gait), nthread=1)
     be.set_executor_config(json.loads(_core.gate_config_json()))
@@ -23,6 +23,8 @@ def _leg_targets(gait: str, ticks: int = 25) -> np.ndarray:
     for _ in range(ticks):
         be.tick(cmd)
         out.append(be.ctrl[0, np.concatenate([be.ix.leg_act["guider"], be.ix.leg_act["fetcher"]])].copy())
+    if backend is not None:
+        backend.append(be)
     return np.array(out)
 
 
@@ -45,3 +47,14 @@ def test_policy_gait_walks_both_robots_with_finite_varying_targets():
 def test_unknown_gait_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="expected a policy file"):
         K.gait_from_config(f"policy:{tmp_path}", robot="guider", stand_q=np.zeros(12), nworld=1)
+
+
+def test_guider_local_commands_come_from_the_navigation_policy():
+    bes = []
+    _leg_targets("policy", ticks=30, backend=bes)
+    be = bes[0]
+    assert be.nav is not None
+    cmd = be.nav_cmd[0]
+    assert np.isfinite(cmd).all() and np.abs(cmd).max() > 0      # lidar + state -> planar command
+    lo, hi = be.nav.lo, be.nav.hi
+    assert ((cmd >= lo - 1e-9) & (cmd <= hi + 1e-9)).all()

@@ -50,5 +50,11 @@ def run(args) -> int:
     recs = [r for r in RecordStore(args.out).read()]
     summary["success"] = sum(bool(r["success"]) for r in recs)
     summary["records"] = len(recs)
+    online = [r for r in recs if r["provenance"] == "online"]
+    if online:   # normalized-plan agreement with the scripted reference (paper Table 1)
+        matched = sum(bool(r["plan"]["agreement_with_scripted"]) for r in online)
+        summary["online_plans"] = len(online)
+        summary["online_plan_invalid"] = sum(r["first_failed_gate"] == "plan.invalid" for r in online)
+        summary["agreement_with_scripted"] = f"{matched}/{len(online)}"
     print(json.dumps(summary, indent=None if args.json else 2))
     return 0

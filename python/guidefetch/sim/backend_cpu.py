@@ -138,6 +138,9 @@ class CpuBackend:
         for g in self.gait.values():
             if hasattr(g, "LEG_PHASE"):
                 g.LEG_PHASE = ix.leg_phase
+        self.nav = None
+        if gait.startswith("policy"):
+            self._init_nav(gait, geoms)
 
         # --- initial state -------------------------------------------------------------------------
         self.state = np.zeros((n, self.nstate))
@@ -170,6 +173,46 @@ class CpuBackend:
         self.steps_total = 0
 
     # -- setup ------------------------------------------------------------------------------------
+    def _init_nav(self, gait: str, geoms: dict) -> None:
+        """With trained policies, the guider's recurrent lidar navigation policy gives its local
+        planar commands (paper 4.3), fed to the guider's gait policy; the route shield still
+        transports the root. Lidar: analytic batched casts against the registered scene boxes."""
+        from pathlib import Path
+
+        from guidefetch.sim.lidar import BatchLidar, scene_boxes
+        from guidefetch.train.policy import NavPolicy
+
+        where = Path(gait.split(":", 1)[1]) if ":" in gait else Path(__file__).resolve().parents[1] / "policies"
+        path = where / "guider_nav.npz" if where.is_dir() else where.parent / "guider_nav.npz"
+        if not path.is_file():
+            return
+        self.nav = NavPolicy(path, nworld=self.nworld)
+        self.lidar = BatchLidar([scene_boxes(geoms[w.scene]) for w in self.worlds], C.GUIDER_LIDAR_RAYS,
+                                C.GUIDER_LIDAR_FOV_RAD, self.nav.lidar_range_m)
+        self.nav_every = max(1, int(round(0.1 / (self.dt_s * self.nsub))))   # 10 Hz, as trained
+        self.nav_cmd = np.zeros((self.nworld, 3))
+        self.nav_route = np.full(self.nworld, -1)
+        self.nav_goal = self.routes.end_xy[:, 0]          # guider.start_final's final waypoint
+        self._tick = 0
+
+    def _nav_step(self, mode: np.ndarray, route: np.ndarray) -> None:
+        nav = self.nav
+        active = (mode == K.NAVIGATE) & ~self.parked
+        started = active & (route != self.nav_route)
+        if started.any():
+            nav.reset(started)
+        self.nav_route = np.where(active, route, self.nav_route)
+        if self._tick % self.nav_every == 0 and active.any():
+            tr = self.transport["guider"]
+            lidar = np.full((self.nworld, len(self.lidar.angles)), self.lidar.range_m)
+            w = np.nonzero(active)[0]
+            lidar[w] = self.lidar.scan(w, tr.xy[w], tr.yaw[w])
+            vel_b = np.column_stack([np.full(self.nworld, tr.speed), np.zeros(self.nworld), np.zeros(self.nworld)])
+            cmd = nav.commands(lidar, nav.state(tr.xy, tr.yaw, self.nav_goal, vel_b))
+            self.nav_cmd[active] = cmd[active]
+        self.nav_cmd[~active] = 0.0
+        self._tick += 1
+
     def _perturb_model(self, m: mujoco.MjModel, p: dict) -> None:
         from guidefetch.sim.world import apply_perturbation_to_model
 
@@ -311,8 +354,12 @@ class CpuBackend:
             g = self.gait[r]
             if hasattr(g, "set_observation"):   # trained policy: give it the measured leg state
                 nq = self.models[0].nq
-                g.set_observation(joint_pos=self.state[:, 1 + ix.leg_qadr[r]],
-                                  joint_vel=self.state[:, 1 + nq + ix.leg_dadr[r]])
+                obs = {"joint_pos": self.state[:, 1 + ix.leg_qadr[r]],
+                       "joint_vel": self.state[:, 1 + nq + ix.leg_dadr[r]]}
+                if r == "guider" and self.nav is not None:
+                    self._nav_step(mode[:, 0], route[:, 0])
+                    obs["command"] = np.where(moving[:, None], self.nav_cmd, 0.0)
+                g.set_observation(**obs)
             self.ctrl[:, ix.leg_act[r]] = g.targets(moving, step)
             m = ix.mocap[r]
             # mocap per substep: (nworld, nsub, 3) positions and quats
