@@ -42,14 +42,7 @@ class Backend(Protocol):
     def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
         """Apply one control tick (``nsub`` physics substeps) and return the snapshot."""
 
-    def paths_m(self) -> dict[str, np.ndarray]:
-        """Transported root distance per robot ``(nworld,)`` (trajectory measurement)."""
-
-
-def snapshot_fields() -> list[str]:
-    from guidefetch import _core
-
-    return list(_core.SNAPSHOT_FIELDS)
+    # Path lengths are not a backend concern: the Rust executor measures them from the snapshots.
 
 
 def make_backend(name: str, worlds: list[WorldSpec], **kw) -> Backend:

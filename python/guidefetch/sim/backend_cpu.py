@@ -436,6 +436,3 @@ class CpuBackend:
             state[sync, -1] = st
         self._was_sync[idx] = sync
 
-    def paths_m(self) -> dict[str, np.ndarray]:
-        return {}
-
