@@ -1,4 +1,4 @@
-"""The ``guidefetch`` console command.
+"""GuideFetch: plan, validate, simulate and analyze heterogeneous guide-and-fetch missions.
 
 Each subcommand lives in ``guidefetch/commands/<name>.py`` and exposes
 ``add_parser(subparsers)`` and ``run(args) -> int``. Modules are imported lazily so that
