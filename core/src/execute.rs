@@ -1115,7 +1115,7 @@ impl Executor {
         let lift = (self.w_lift_frames_seen[w] > 0).then(|| {
             let h = &self.w_hold[w];
             let done = self.w_hold_evaluated[w];
-            LiftResult {
+            LiftMeasurements {
                 peak_rise_m: finite(self.w_peak_rise_m[w]),
                 retained_rise_m: if done { finite(h.retained_rise_m) } else { None },
                 contact_fraction: if done { Some(h.contact_fraction()) } else { None },
@@ -1143,8 +1143,8 @@ impl Executor {
             active: self.w_active[w],
             lift,
             hold_frames: self.w_hold[w].frames,
-            paths_m: Paths { guider, fetcher, total: fetcher + guider.unwrap_or(0.0) },
-            segments_m: Segments {
+            paths_m: PathsM { guider, fetcher, total: fetcher + guider.unwrap_or(0.0) },
+            segments_m: SegmentsM {
                 guider_start_final: seg(0),
                 fetcher_start_final: seg(1),
                 fetcher_final_pickup: seg(2),
@@ -1193,51 +1193,9 @@ pub struct ActionResult {
     pub end_s: Option<f64>,
 }
 
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct Terminal {
-    pub b_visit: bool,
-    pub b_pickup: bool,
-    pub b_grasp: bool,
-    pub b_lift: bool,
-    pub b_retain: bool,
-    pub b_delivery: bool,
-}
-
-/// Lift and hold measurements (present once the lift phase ran; hold fields are null unless the
-/// hold window completed).
-#[derive(Debug, Clone, Serialize)]
-pub struct LiftResult {
-    pub peak_rise_m: Option<f64>,
-    pub retained_rise_m: Option<f64>,
-    pub contact_fraction: Option<f64>,
-    pub final_contact: Option<bool>,
-    pub min_separation_m: Option<f64>,
-    pub max_tilt_deg: Option<f64>,
-    pub max_grasp_ref_distance_m: Option<f64>,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct Paths {
-    /// null when the guider is parked (sequential).
-    pub guider: Option<f64>,
-    pub fetcher: f64,
-    pub total: f64,
-}
-
-/// Root path length accumulated while each route was commanded (null when never commanded).
-#[derive(Debug, Clone, Serialize)]
-pub struct Segments {
-    #[serde(rename = "guider.start_final")]
-    pub guider_start_final: Option<f64>,
-    #[serde(rename = "fetcher.start_final")]
-    pub fetcher_start_final: Option<f64>,
-    #[serde(rename = "fetcher.final_pickup")]
-    pub fetcher_final_pickup: Option<f64>,
-    #[serde(rename = "fetcher.start_pickup")]
-    pub fetcher_start_pickup: Option<f64>,
-    #[serde(rename = "fetcher.pickup_final")]
-    pub fetcher_pickup_final: Option<f64>,
-}
+// Terminal booleans, lift/hold measurements, paths and segments are the run record's own types,
+// so a world result copies into a record field for field.
+pub use crate::record::{LiftMeasurements, PathsM, SegmentsM, Terminal};
 
 /// One world's execution outcome (`results_json()` element).
 #[derive(Debug, Clone, Serialize)]
@@ -1256,11 +1214,11 @@ pub struct WorldResult {
     /// Still running (results read before `done()`).
     pub active: bool,
     /// Lift measurements, field for field the run record's `lift`.
-    pub lift: Option<LiftResult>,
+    pub lift: Option<LiftMeasurements>,
     /// Physics frames evaluated in the hold window (`round(hold_s / dt_s)` once it completed).
     pub hold_frames: u32,
-    pub paths_m: Paths,
-    pub segments_m: Segments,
+    pub paths_m: PathsM,
+    pub segments_m: SegmentsM,
     pub mode_transitions: Vec<Transition>,
 }
 
