@@ -152,6 +152,9 @@ class CpuBackend:
             mujoco.mj_forward(m, d)
             mujoco.mj_getState(m, d, self.state[i], SPEC_STATE)
             self.ctrl[i] = d.ctrl
+        # mocap root poses for every substep of the current tick, (nworld, nsub, 2, 3|4)
+        self._mpos = np.zeros((n, self.nsub, 2, 3))
+        self._mquat = np.zeros((n, self.nsub, 2, 4))
         self.mocap_pos = np.zeros((n, 2, 3))
         self.mocap_quat = np.zeros((n, 2, 4))
         for r in ("guider", "fetcher"):
@@ -362,9 +365,6 @@ class CpuBackend:
                 g.set_observation(**obs)
             self.ctrl[:, ix.leg_act[r]] = g.targets(moving, step)
             m = ix.mocap[r]
-            # mocap per substep: (nworld, nsub, 3) positions and quats
-            self._mpos = getattr(self, "_mpos", np.zeros((n, ns, 2, 3)))
-            self._mquat = getattr(self, "_mquat", np.zeros((n, ns, 2, 4)))
             self._mpos[:, :, m, :2] = xy[r]
             self._mpos[:, :, m, 2] = self.root_z[r]
             self._mquat[:, :, m] = K.yaw_to_quat(yaw[r])
