@@ -172,6 +172,34 @@ def test_static_geom_poses_are_each_worlds_own_scene():
     assert np.ptp(xpos[:, g, 1]) > 1.0        # the three supports really are in different places
 
 
+def test_stripped_model_drops_cameras_lights_and_takes_the_jacobian_layout():
+    import mujoco
+
+    from guidefetch.errors import ConfigError
+    from guidefetch.sim.backend_warp import shared_mission_model
+
+    shared, _ = shared_mission_model(["home"], jacobian="dense")
+    assert shared.ncam == 0 and shared.nlight == 0
+    assert shared.opt.jacobian == mujoco.mjtJacobian.mjJAC_DENSE
+    with pytest.raises(ConfigError, match="jacobian"):
+        shared_mission_model(["home"], jacobian="banded")
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_buffer_overflow_stops_the_run_naming_the_worlds():
+    """Too-small contact/constraint buffers drop contacts: the backend must refuse to go on."""
+    from guidefetch.errors import BackendError
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.perturb import perturbation
+
+    wb = WarpBackend([WorldSpec("home", "parallel", perturbation("home", 0))], device="cpu", nconmax=1, njmax=2)
+    wb.m.opt.warn_overflow = 0          # the kernel printf is not what is tested
+    wb.set_executor_config({"stage_s": 1.5, "approach_s": 2.0, "lift_s": 1.5})
+    with pytest.raises(BackendError, match=r"overflow .*home/parallel.*nconmax=1"):
+        wb.stabilize(keyframes=False)
+
+
 @pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
 @pytest.mark.slow
 def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():

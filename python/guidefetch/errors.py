@@ -47,3 +47,7 @@ class RecordError(GuideFetchError):
 
 class BackendUnavailable(GuideFetchError, RuntimeError):
     """A simulation backend (e.g. warp without a GPU) cannot run here."""
+
+
+class BackendError(GuideFetchError, RuntimeError):
+    """A simulation backend hit a condition that makes its physics wrong (e.g. a buffer overflow)."""

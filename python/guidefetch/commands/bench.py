@@ -9,7 +9,10 @@ commands = executor.step(snap)``) without record writing. Printed per N:
 - harness overhead per tick (loop wall / ticks minus ``nsub`` physics steps), split into executor
   and backend (controllers, copies) where measurable
 - end-to-end wall (backend build + stabilization + loop) and the mission loop alone
-- physics floor = longest episode's steps x physics-only step latency, and wall / floor
+- physics floor = longest episode's steps x physics-only step latency, and wall / floor. The
+  latency is measured on the settled, standing worlds (the issue's floor) and, sampled every 500
+  ticks, on the mission's own states (more contacts and solver iterations while grasping and
+  carrying): the second, "mission" floor is what the physics of this workload costs by itself.
 """
 from __future__ import annotations
 
@@ -72,8 +75,10 @@ def _cpu_physics_latency(be, repeats: int) -> float:
 
 
 def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int | None = None,
-              repeats: int = 30, backend_kw: dict | None = None) -> dict:
-    """Measure one batch size (module docstring); returns a JSON-ready dict."""
+              repeats: int = 30, backend_kw: dict | None = None, sample_every: int = 500) -> dict:
+    """Measure one batch size (module docstring); returns a JSON-ready dict. Every
+    ``sample_every`` ticks (0: never) the physics-only latency is also measured on the mission's
+    current states, giving a second floor (``physics_floor_mission_s``)."""
     import numpy as np
 
     from guidefetch import _core
@@ -108,14 +113,17 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
     if backend == "warp":
         niter = be.solver_niter()
         out["solver_niter_mean"] = float(np.mean(niter))
+        out["solver_iterations_cap"] = be.solver_iterations
+        out["jacobian"], out["nconmax"], out["njmax"] = be.jacobian, be.nconmax, be.njmax
         out["solver_niter_max"] = int(np.max(niter))
         out["nacon"] = int(be.d.nacon.numpy()[0])
     out["keyframes_s"] = getattr(be, "keyframes_s", None)
     if physics_only:
         return out
     commands = ex.commands()
-    t_be = t_ex = 0.0
+    t_be = t_ex = t_sample = 0.0
     ticks = 0
+    mission_lat = []
     t2 = time.perf_counter()
     while True:
         a = time.perf_counter()
@@ -127,9 +135,15 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         ticks += 1
         if ex.done():
             break
-    loop_s = time.perf_counter() - t2
+        if sample_every and ticks % sample_every == 0:
+            # physics-only latency on the mission's own states (contacts, grasps, carried cups),
+            # state saved and restored; the time spent here is taken out of the loop wall
+            c = time.perf_counter()
+            mission_lat.append(be.physics_step_latency_s(10) if backend == "warp" else _cpu_physics_latency(be, 10))
+            t_sample += time.perf_counter() - c
+    loop_s = time.perf_counter() - t2 - t_sample
     results = [json.loads(r) for r in ex.results_json()]
-    e2e_s = time.perf_counter() - t0
+    e2e_s = time.perf_counter() - t0 - t_sample
     dt = be.dt_s
     longest_steps = int(round(max(r["sim_time_s"] for r in results) / dt))
     floor_s = longest_steps * lat
@@ -142,6 +156,12 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         "success": sum(bool(r["success"]) for r in results), "episodes": len(results),
         "first_failed_gates": _count(r["first_failed_gate"] for r in results if not r["success"]),
     }
+    if mission_lat:
+        ml = float(np.mean(mission_lat))
+        out |= {"physics_step_latency_mission_s": ml, "mission_samples": len(mission_lat),
+                "physics_floor_mission_s": longest_steps * ml, "loop_over_mission_floor": loop_s / (longest_steps * ml)}
+    if backend == "warp":
+        out["solver_cap_worlds"] = int(np.count_nonzero(be.solver_cap_hits()))
     return out
 
 
@@ -160,6 +180,9 @@ def format_row(r: dict) -> str:
               f"{r['executor_per_tick_s'] * 1e6:.0f} us)  loop {r['loop_s']:7.1f} s  e2e {r['e2e_s']:7.1f} s  "
               f"floor {r['physics_floor_s']:7.1f} s  loop/floor {r['loop_over_floor']:.3f}  e2e/floor "
               f"{r['e2e_over_floor']:.3f}  success {r['success']}/{r['episodes']}")
+    if "physics_floor_mission_s" in r:
+        s += (f"  mission-state step {r['physics_step_latency_mission_s'] * 1e6:.1f} us  mission floor "
+              f"{r['physics_floor_mission_s']:.1f} s  loop/mission floor {r['loop_over_mission_floor']:.3f}")
     return s
 
 

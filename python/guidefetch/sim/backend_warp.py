@@ -15,11 +15,11 @@ in its step, so their per-world ``geom_xpos``/``geom_xmat`` are written into the
 
 One control tick (``tick``)::
 
-    host: pack executor commands -> pinned (nworld, 8) float64  --H2D-->  device
-    graph: control_tick (transport, gait, arm, sync capture)
+    host: pack executor commands -> pinned (nworld, 8) float64; launch the tick graph; synchronize
+    graph: H2D commands, control_tick (transport, gait, arm, sync capture)
            nsub x [apply_substep (mocap | frozen hold), mjw.step, write_snapshot row k]
-           tick_end (object sync, frozen rows), advance_clock
-    device snapshot (nworld, nsub, NFIELD) float64  --D2H-->  pinned numpy view -> executor
+           tick_end (object sync, frozen rows), advance_clock,
+           D2H snapshot (nworld, nsub, NFIELD) float64 -> pinned numpy view -> executor
 
 Finished worlds (``active`` False) are held at their final state by ``apply_substep`` and skipped
 by every controller/snapshot kernel; their rows repeat the last values (as on the CPU).
@@ -75,20 +75,33 @@ def _import_warp(device: str | None):
     return wp, mjw, dev
 
 
-def _strip_visual(xml: str) -> mujoco.MjModel:
-    """Mission model without its non-colliding worldbody geoms (visual-only scene furniture)."""
+_JACOBIAN = {"auto": mujoco.mjtJacobian.mjJAC_AUTO, "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+             "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
+
+
+def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
+    """Mission model without what never reaches the dynamics: the non-colliding worldbody geoms
+    (visual-only scene furniture), cameras and lights (mujoco_warp updates their poses every
+    step: two kernel launches per substep for nothing)."""
     spec = mujoco.MjSpec.from_string(xml)
     for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
         spec.delete(g)
+    for c in list(spec.cameras):
+        spec.delete(c)
+    for light in list(spec.lights):
+        spec.delete(light)
+    if jacobian not in _JACOBIAN:
+        raise ConfigError(f"backend warp: jacobian expected one of {sorted(_JACOBIAN)}; found {jacobian!r}")
+    spec.option.jacobian = _JACOBIAN[jacobian]     # the layout of the linear algebra, not the physics
     return spec.compile()
 
 
-def shared_mission_model(scenes) -> tuple[mujoco.MjModel, dict[str, mujoco.MjModel]]:
+def shared_mission_model(scenes, jacobian: str = "auto") -> tuple[mujoco.MjModel, dict[str, mujoco.MjModel]]:
     """One stripped model serving every scene, plus each scene's stripped model (for its geom
     fields). Raises ConfigError naming the field if scenes differ outside BATCHED_FIELDS."""
     from guidefetch.sim.model import mission_xml
 
-    stripped = {s: _strip_visual(mission_xml(s)) for s in ("home", "supermarket", "hospital")}
+    stripped = {s: _strip_visual(mission_xml(s), jacobian) for s in ("home", "supermarket", "hospital")}
     ref = stripped["home"]
     allowed = set(BATCHED_FIELDS)
     free_body = np.zeros(ref.nbody, bool)
@@ -183,7 +196,11 @@ class WarpBackend:
     name = "warp"
 
     def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
-                 gait: str = "scripted", device: str | None = None, use_graph: bool | None = None):
+                 gait: str = "scripted", device: str | None = None, use_graph: bool | None = None,
+                 solver_iterations: int | None = None, jacobian: str | None = None,
+                 nconmax: int | None = None, njmax: int | None = None):
+        """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` override
+        constants.WARP_* (benchmarks and profiles only: run records carry the constants)."""
         if gait != "scripted":
             raise ConfigError(f"backend warp: gait {gait!r} is not implemented as a kernel; expected 'scripted' "
                               "(use --backend cpu for policy gaits)")
@@ -200,7 +217,8 @@ class WarpBackend:
         self.nworld = n = len(worlds)
         self.nsub = ns = int(self.cfg.control_substeps)
         self.dt_s = C.TIMESTEP_S
-        self.mjm, scene_models = shared_mission_model({w.scene for w in worlds})
+        self.jacobian = jacobian or C.WARP_JACOBIAN
+        self.mjm, scene_models = shared_mission_model({w.scene for w in worlds}, self.jacobian)
         mjm = self.mjm
         if abs(mjm.opt.timestep - self.dt_s) > 1e-12:
             raise ConfigError(f"backend warp: model timestep {mjm.opt.timestep} != TIMESTEP_S {self.dt_s}")
@@ -240,7 +258,14 @@ class WarpBackend:
             self.m = mjw.put_model(mjm, batch_sizes={f: n for f in BATCHED_FIELDS})
             for f in BATCHED_FIELDS:
                 getattr(self.m, f).assign(self.model_fields[f].astype(np.float32))
-            self.d = mjw.make_data(mjm, nworld=n, nconmax=C.NCONMAX_PER_WORLD, njmax=C.NJMAX_PER_WORLD)
+            # float32 Newton iteration cap (constants.WARP_SOLVER_ITERATIONS says why); hits are
+            # counted per world in d.overflow (solver_cap_hits), not printed from the kernel
+            self.solver_iterations = int(solver_iterations or C.WARP_SOLVER_ITERATIONS)
+            self.m.opt.iterations = self.solver_iterations
+            self.m.opt.warn_overflow = int(self.m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
+            self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
+            self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
+            self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
         self._initial_state(start, syaw)
         self._alloc(start, syaw)
         self.use_graph = (dev.startswith("cuda") if use_graph is None else bool(use_graph))
@@ -337,6 +362,11 @@ class WarpBackend:
         self.snap_host = wp.zeros((n, ns, self.nfield), dtype=f64, device="cpu", pinned=pinned)
         self._cmd_np = self.cmd_host.numpy()        # zero-copy views of the pinned buffers
         self._snap_np = self.snap_host.numpy()
+        # d.overflow (per-world bitmask) comes back with every snapshot: a buffer overflow means
+        # dropped contacts or constraints, i.e. wrong physics, so it stops the run (tick)
+        self.overflow_host = wp.zeros(n, dtype=wp.int32, device="cpu", pinned=pinned)
+        self._overflow_np = self.overflow_host.numpy()
+        self._overflow_fatal = int(self.mjw.OverflowType.ALL) & ~int(self.mjw.OverflowType.ITERATIONS)
         self.par = A(np.zeros(WK.NPAR))
 
     def _params(self) -> np.ndarray:
@@ -375,7 +405,11 @@ class WarpBackend:
             self.mjw.step(self.m, self.d)
 
     def _launch_tick(self) -> None:
+        """One control tick on the device, copies included: the pinned command buffer in, the
+        snapshot out to pinned memory. Captured as one graph, so a tick costs the host one
+        ``capture_launch`` and one synchronize."""
         wp, WK, d, n, ns = self.wp, self.WK, self.d, self.nworld, self.nsub
+        wp.copy(self.cmd_dev, self.cmd_host)
         wp.launch(WK.control_tick, dim=n, inputs=[
             self.cmd_dev, self.par, self.wpts, self.cum, self.count, self.length, self.offset, self.stand_q,
             self.leg_phase, self.leg_act, self.arm_act, self.finger_act, self.arm_key, self.snap_dev, ns,
@@ -391,6 +425,8 @@ class WarpBackend:
         wp.launch(WK.tick_end, dim=n, inputs=[self.cmd_dev, self.t_yaw, self.sync_rel, self.sync_q,
                                               self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel, self.snap_dev])
         wp.launch(WK.advance_clock, dim=1, inputs=[self.clock, self.par, ns])
+        wp.copy(self.snap_host, self.snap_dev)
+        wp.copy(self.overflow_host, d.overflow)
 
     def _capture(self, fn):
         wp = self.wp
@@ -428,6 +464,9 @@ class WarpBackend:
         for _ in range(n_ticks):
             self._run("phys")      # the first call runs eagerly (compiles) and captures; capture does not step
         wp.synchronize_device(self.device)
+        self._overflow_np[:] = self.d.overflow.numpy()
+        if (self._overflow_np & self._overflow_fatal).any():
+            self._raise_overflow()
         self.steps_total += n_ticks * self.nsub * self.nworld
         if keyframes:
             t0 = time.perf_counter()
@@ -464,13 +503,27 @@ class WarpBackend:
         wp = self.wp
         self._pack_commands(commands)
         nact = int(np.count_nonzero(commands["active"]))
-        wp.copy(self.cmd_dev, self.cmd_host)
-        self._run("tick")
-        wp.copy(self.snap_host, self.snap_dev)
+        self._run("tick")                           # H2D commands, controllers, physics, D2H snapshot
         wp.synchronize_device(self.device)
+        if (self._overflow_np & self._overflow_fatal).any():
+            self._raise_overflow()
         self.steps_total += nact * self.nsub
         self.time_s = self.time_s + self.dt_s * self.nsub
         return self._snap_np
+
+    def _raise_overflow(self) -> None:
+        from guidefetch.errors import BackendError
+
+        flags = self._overflow_np & self._overflow_fatal
+        bad = np.nonzero(flags)[0]
+        names = [f.name for f in self.mjw.OverflowType if f.value and (int(np.bitwise_or.reduce(flags)) & f.value)
+                 and f.name not in ("ALL", "NONE")]
+        raise BackendError(
+            f"backend warp: mujoco_warp buffer overflow ({', '.join(names)}) in {bad.size} world(s), first "
+            f"{[self.worlds[i].scene + '/' + self.worlds[i].schedule for i in bad[:3]]} at t={self.time_s:.2f} s; "
+            f"contacts or constraints were dropped. Expected at most nconmax={self.nconmax} contacts and "
+            f"njmax={self.njmax} constraint rows per world: raise GUIDEFETCH_WARP_NCONMAX / GUIDEFETCH_WARP_NJMAX "
+            "(constants.WARP_NCONMAX_PER_WORLD / WARP_NJMAX_PER_WORLD)")
 
     _STATE = ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "time", "qacc_warmstart")
 
@@ -494,6 +547,10 @@ class WarpBackend:
 
     def solver_niter(self) -> np.ndarray:
         return self.d.solver_niter.numpy()
+
+    def solver_cap_hits(self) -> np.ndarray:
+        """``(nworld,)`` bool: the world's solve stopped at the iteration cap at least once (sticky)."""
+        return (self.d.overflow.numpy() & int(self.mjw.OverflowType.ITERATIONS)) != 0
 
     def paths_m(self) -> dict[str, np.ndarray]:
         t = self.travelled.numpy()

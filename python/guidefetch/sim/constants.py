@@ -6,6 +6,8 @@ Every value here is written into run records by the runner (``sim_config()``).
 """
 from __future__ import annotations
 
+import os
+
 # --- integration -------------------------------------------------------------------------------
 TIMESTEP_S = 0.005            # 200 Hz physics, the paper's clock
 INTEGRATOR = "implicitfast"   # implicit actuator damping (kv) is stable at 5 ms; mujoco_warp supports it
@@ -19,6 +21,28 @@ NJMAX_PER_WORLD = 768
 # free-root standing worlds (feet on the floor): 4 feet x 1 point, trunk/thigh contacts on a fall
 NCONMAX_STANDING_PER_WORLD = 32
 NJMAX_STANDING_PER_WORLD = 192
+# mujoco_warp (float32) Newton iteration cap, warp backend only; the CPU backend keeps the model's
+# 100 iterations at tolerance 1e-8 (float64). Why a cap: one batched step runs the solver loop
+# until the LAST of the N worlds converges, and in float32 a grasping world needs up to 6-12
+# iterations where a standing one needs 1; every iteration is ~10 kernel launches (~58 us at 360
+# worlds on an H200). Measured (docs/GPU.md, H200, 360 worlds, first 5000 ticks): the cap cuts a
+# mission tick from 5.68 to 4.52 ms. Against the uncapped warp solve (seed 0, parallel, each scene,
+# warp CPU device) it moves every lift/hold gate value by <= 8 um and <= 0.005 deg, the verdicts and
+# makespans not at all; the cross-backend report checks every episode against the float64 CPU solve. Worlds that hit the cap are counted (WarpBackend.solver_cap_hits).
+WARP_SOLVER_ITERATIONS = int(os.environ.get("GUIDEFETCH_WARP_SOLVER_ITERATIONS", "3"))
+# mujoco_warp constraint Jacobian layout (warp backend only; "auto" is sparse for nv > 32, ours is 38).
+# A layout choice for the linear algebra, not a physics setting.
+WARP_JACOBIAN = os.environ.get("GUIDEFETCH_WARP_JACOBIAN", "auto")
+# Per-world contact / constraint buffers of the warp backend. Every constraint kernel launches over
+# nworld x njmax rows, so oversizing costs time on every substep: 64 / 256 ran the first 2500 ticks
+# of the 360-world mission at 3242 us/tick against 3326 us/tick with 128 / 768 (H100 profile,
+# docs/results/h100_profile_warp_layouts.json; the dense Jacobian was slower, 3555). Largest seen in
+# a 360-world mission: 122 constraint rows. A world that overflows either buffer stops the run with
+# an error naming it (WarpBackend checks d.overflow every tick); nothing is silently truncated.
+WARP_NCONMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NCONMAX", "64"))
+WARP_NJMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NJMAX", "256"))
+# (the four GUIDEFETCH_WARP_* variables exist for benchmarks/profile_warp.py; run records carry
+# the values in effect, as every constant here)
 
 # --- collision bits (contype / conaffinity) ------------------------------------------------------
 BIT_STATIC = 1    # floor and pickup support (the only scene geoms that collide in a mission)

@@ -1,0 +1,212 @@
+"""Where the warp backend's mission-loop time goes (issue 7 profile), one device call.
+
+For each solver variant (``--variants``; ``base`` is the model as built), on the paper-cycle
+batch of ``--worlds`` worlds:
+
+- physics-only step latency on the standing worlds (the floor's definition) and again on the
+  mission's own states every ``--phys-every`` ticks (state saved and restored)
+- per tick, host wall split: pack commands, graph launch enqueue (the graph holds both copies),
+  wait (device), executor step
+- every ``--niter-every`` ticks: solver iterations (max/mean over worlds), contacts, constraints
+- once or twice, an eager tick under ``wp.timing_begin``: GPU time per kernel, summed by name
+
+Variants: ``base`` (the constants), ``iter=100``, ``jac=dense``, ``iter=4;jac=dense`` ... (see
+:func:`parse_variant`).
+
+    python benchmarks/profile_warp.py --out DIR [--worlds 360] [--ticks 0] [--variants base,tol=1e-6]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+
+def parse_variant(v: str) -> tuple[dict, dict]:
+    """``base`` or ``;``-joined ``iter=N`` / ``jac=dense`` (constructor) and ``tol=x`` / ``lstol=x``
+    (m.opt arrays) overrides."""
+    kw, opt = {}, {}
+    if v == "base":
+        return kw, opt
+    for kv in v.split(";"):
+        k, x = kv.split("=")
+        if k == "iter":
+            kw["solver_iterations"] = int(x)
+        elif k == "jac":
+            kw["jacobian"] = x
+        elif k in ("ncon", "njmax"):
+            kw[{"ncon": "nconmax", "njmax": "njmax"}[k]] = int(x)
+        else:
+            opt[{"tol": "tolerance", "lstol": "ls_tolerance"}[k]] = float(x)
+    return kw, opt
+
+
+def kernel_breakdown(be, commands) -> dict:
+    """One eager tick with CUDA activity timing; GPU ms summed by (shortened) kernel name."""
+    wp = be.wp
+    be._pack_commands(commands)
+    wp.synchronize_device(be.device)
+    wp.timing_begin(cuda_filter=wp.TIMING_ALL, synchronize=True)
+    with wp.ScopedDevice(be.device):
+        be._launch_tick()
+    wp.synchronize_device(be.device)
+    res = wp.timing_end()
+    agg: dict = defaultdict(lambda: [0.0, 0])
+    for r in res:
+        name = re.sub(r"_[0-9a-f]{8}$", "", r.name.split("__locals__")[-1])
+        agg[name][0] += r.elapsed
+        agg[name][1] += 1
+    be.time_s += be.dt_s * be.nsub
+    tot = sum(v[0] for v in agg.values())
+    rows = sorted(((k, v[0], v[1]) for k, v in agg.items()), key=lambda r: -r[1])
+    return {"gpu_ms_total": tot, "nactivities": len(res),
+            "top": [{"name": k, "ms": ms, "count": c} for k, ms, c in rows[:40]]}
+
+
+def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: int, kb_ticks: set) -> dict:
+    from guidefetch import _core
+    from guidefetch.commands.bench import _plans, paper_cycle
+    from guidefetch.sim.backend import WorldSpec, make_backend
+    from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.runner import registry_ids
+
+    eps = paper_cycle(n)
+    gates = json.loads(_core.gate_config_json())
+    t0 = time.perf_counter()
+    worlds = [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps]
+    kw, opt = parse_variant(variant)
+    be = make_backend("warp", worlds, **kw)
+    wp = be.wp
+    for k, x in opt.items():
+        getattr(be.m.opt, k).fill_(x)
+    ov = {**kw, **opt, "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
+          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax}
+    be.set_executor_config(gates)
+    ids = [registry_ids(e.scene) for e in eps]
+    ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
+                        [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
+                        np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    be.stabilize()
+    out = {"variant": variant, "overrides": ov, "worlds": n, "setup_s": time.perf_counter() - t0,
+           "compile_s": be.compile_s}
+    out["phys_standing_s"] = be.physics_step_latency_s(30)
+    commands = ex.commands()
+    # first tick captures the tick graph (compile); keep it out of the timings
+    snap = be.tick(commands)
+    commands = ex.step(snap)
+    split = defaultdict(list)
+    niter_log, phys_log, kb = [], [], []
+    ticks = 1
+    t_loop = time.perf_counter()
+    while not ex.done() and (max_ticks <= 0 or ticks < max_ticks):
+        if ticks in kb_ticks:
+            kb.append({"tick": ticks, "active": int(commands["active"].sum()), **kernel_breakdown(be, commands)})
+            commands = ex.step(be._snap_np)
+            ticks += 1
+            continue
+        a = time.perf_counter()
+        be._pack_commands(commands)
+        b = c = time.perf_counter()
+        be._run("tick")                 # the graph holds the H2D and D2H copies
+        d = e = time.perf_counter()
+        wp.synchronize_device(be.device)
+        f = time.perf_counter()
+        be.time_s += be.dt_s * be.nsub
+        commands = ex.step(be._snap_np)
+        g = time.perf_counter()
+        for k, v in (("pack", b - a), ("launch", d - c), ("wait", f - e),
+                     ("exec", g - f), ("tick", g - a)):
+            split[k].append(v)
+        ticks += 1
+        if ticks % niter_every == 0:
+            ni = be.d.solver_niter.numpy()
+            act = commands["active"]
+            niter_log.append({"tick": ticks, "active": int(act.sum()), "niter_max": int(ni.max()),
+                              "niter_mean": float(ni.mean()), "niter_max_active": int(ni[act].max()) if act.any() else 0,
+                              "nacon": int(be.d.nacon.numpy()[0]),
+                              "iter_cap_worlds": int(np.count_nonzero(be.d.overflow.numpy() & int(be.mjw.OverflowType.ITERATIONS)))
+                              if hasattr(be.d, "overflow") else None,
+                              "nefc_max": int(be.d.nefc.numpy().max()) if hasattr(be.d, "nefc") else None})
+        if ticks % phys_every == 0:
+            phys_log.append({"tick": ticks, "phys_s": be.physics_step_latency_s(10)})
+    loop_s = time.perf_counter() - t_loop
+    arr = {k: np.array(v) for k, v in split.items()}
+    out |= {"ticks": ticks, "loop_s": loop_s, "done": bool(ex.done()),
+            "split_median_us": {k: float(np.median(v) * 1e6) for k, v in arr.items()},
+            "split_mean_us": {k: float(np.mean(v) * 1e6) for k, v in arr.items()},
+            "tick_p90_us": float(np.percentile(arr["tick"], 90) * 1e6),
+            "phys_mission_mean_s": float(np.mean([p["phys_s"] for p in phys_log])) if phys_log else None,
+            "phys_log": phys_log, "niter_log": niter_log, "kernels": kb}
+    if niter_log:
+        mx = np.array([x["niter_max"] for x in niter_log])
+        out["niter_max_hist"] = {int(k): int(v) for k, v in zip(*np.unique(mx, return_counts=True))}
+    # wait time vs niter: which iterations cost what
+    if ex.done():
+        res = [json.loads(r) for r in ex.results_json()]
+        out["success"] = sum(bool(r["success"]) for r in res)
+        out["first_failed_gates"] = sorted({str(r["first_failed_gate"]) for r in res if not r["success"]})
+        out["makespan_max_s"] = max((r["sim_time_s"] for r in res), default=None)
+    return out
+
+
+def pick(path: str) -> str:
+    """Shell exports for the fastest layout-only variant of a profile (no ``iter=``/``tol=``:
+    those change the solve, and stay as the constants say). Ties and failures keep the constants."""
+    rows = [r for r in json.loads(Path(path).read_text()) if "error" not in r and r.get("split_median_us")
+            and "effective_jacobian" in r.get("overrides", {}) and not any(k in r["variant"] for k in ("iter=", "tol="))]
+    if not rows:
+        return "echo 'profile: no layout variant ran; keeping the constants'"
+    best = min(rows, key=lambda r: r["split_median_us"]["tick"])
+    o = best["overrides"]
+    return (f"export GUIDEFETCH_WARP_JACOBIAN={o['effective_jacobian']} GUIDEFETCH_WARP_NCONMAX={o['effective_nconmax']} "
+            f"GUIDEFETCH_WARP_NJMAX={o['effective_njmax']}; echo 'profile: fastest layout {best['variant']} "
+            f"({best['split_median_us']['tick']:.0f} us/tick)'")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--pick", default=None, help="print shell exports for the fastest layout variant of this profile.json")
+    ap.add_argument("--out")
+    ap.add_argument("--worlds", type=int, default=360)
+    ap.add_argument("--ticks", type=int, default=0, help="stop after this many ticks (0: until done)")
+    ap.add_argument("--variants", default="base")
+    ap.add_argument("--phys-every", type=int, default=1000)
+    ap.add_argument("--niter-every", type=int, default=25)
+    ap.add_argument("--kernel-ticks", default="1500")
+    args = ap.parse_args()
+    if args.pick:
+        print(pick(args.pick))
+        return 0
+    if not args.out:
+        ap.error("--out is required (unless --pick)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    kb = {int(x) for x in args.kernel_ticks.split(",") if x}
+    allres = []
+    for v in args.variants.split(","):
+        print(f"== {v}", flush=True)
+        try:
+            r = profile(v, args.worlds, args.ticks, args.phys_every, args.niter_every, kb)
+        except Exception as e:  # noqa: BLE001 - keep the other variants
+            import traceback
+
+            r = {"variant": v, "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
+        allres.append(r)
+        (out / "profile.json").write_text(json.dumps(allres, indent=1, default=str))
+        short = {k: r.get(k) for k in ("variant", "ticks", "loop_s", "phys_standing_s", "phys_mission_mean_s",
+                                       "split_median_us", "niter_max_hist", "success", "first_failed_gates",
+                                       "compile_s", "error")}
+        print(json.dumps(short, default=str), flush=True)
+        for k in r.get("kernels", [])[:1]:
+            print("kernel top:", json.dumps(k["top"][:15]), "total ms", k["gpu_ms_total"], flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
