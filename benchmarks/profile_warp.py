@@ -31,7 +31,8 @@ import numpy as np
 def parse_variant(v: str) -> tuple[dict, dict]:
     """``base`` or ``;``-joined ``iter=N`` / ``jac=dense`` (constructor) and ``tol=x`` / ``lstol=x``
     (m.opt arrays) overrides."""
-    kw, opt = {}, {}
+    kw: dict[str, int | str] = {}
+    opt: dict[str, float] = {}
     if v == "base":
         return kw, opt
     for kv in v.split(";"):
@@ -72,7 +73,8 @@ def kernel_breakdown(be, commands) -> dict:
 def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: int, kb_ticks: set) -> dict:
     from guidefetch import _core
     from guidefetch.commands.bench import _plans, paper_cycle
-    from guidefetch.sim.backend import WorldSpec, make_backend
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
     from guidefetch.sim.runner import registry_ids
 
@@ -81,7 +83,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     t0 = time.perf_counter()
     worlds = [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps]
     kw, opt = parse_variant(variant)
-    be = make_backend("warp", worlds, **kw)
+    be = WarpBackend(worlds, **kw)
     wp = be.wp
     for k, x in opt.items():
         getattr(be.m.opt, k).fill_(x)

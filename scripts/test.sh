@@ -6,9 +6,12 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 source .venv/bin/activate
 # Test-only extras: torch + rsl-rl + tensordict for the training smoke (CPU), ray for the sweep
-# kill test. GUIDEFETCH_SKIP_TEST_EXTRAS=1 skips them (those tests then skip cleanly).
+# kill test, warp-lang + mujoco-warp (the `warp` extra) so the warp backend's kernels run on warp's
+# CPU device, and mypy for the static check of the GPU path. GUIDEFETCH_SKIP_TEST_EXTRAS=1 skips
+# them (those tests then skip cleanly, and so does the type check).
 if [ "${GUIDEFETCH_SKIP_TEST_EXTRAS:-0}" != "1" ]; then
-  python -m pip install -q torch "rsl-rl-lib==5.5.1" tensordict "ray==2.60.0"
+  python -m pip install -q torch "rsl-rl-lib==5.5.1" tensordict "ray==2.60.0" \
+    "warp-lang==1.19.0" "mujoco-warp==4.0.0" "mypy==2.4.1"
 fi
 export RAY_USAGE_STATS_ENABLED=0
 if command -v cargo-nextest >/dev/null 2>&1; then
@@ -17,4 +20,10 @@ else
   cargo test --workspace --exclude guidefetch-bindings
 fi
 cargo test --doc -p guidefetch-core
+# the GPU path (warp backend, kernels, bench) cannot run here: type-check it ([tool.mypy] in pyproject.toml)
+if python -c "import mypy" 2>/dev/null; then
+  python -m mypy
+else
+  echo "mypy not installed (GUIDEFETCH_SKIP_TEST_EXTRAS=1): skipping the type check of the GPU path"
+fi
 python -m pytest -q -m "not gpu and not bench" "$@"

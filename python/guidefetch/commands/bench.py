@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import time
+from typing import Any
 
 
 def add_parser(sub) -> None:
@@ -93,7 +94,9 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         kw["nthread"] = threads
     t0 = time.perf_counter()
     worlds = [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps]
-    be = make_backend(backend, worlds, **kw)
+    # Any: the bench uses each backend's own measurement hooks (physics_step_latency_s, solver_*,
+    # _rollout) beyond the Backend protocol
+    be: Any = make_backend(backend, worlds, **kw)
     be.set_executor_config(gates)
     ids = [registry_ids(e.scene) for e in eps]
     ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],

@@ -36,6 +36,9 @@ class Backend(Protocol):
     def route_end_xy(self) -> np.ndarray:
         """``(nworld, NROUTE, 2)`` final waypoint of every route (for the executor)."""
 
+    def set_executor_config(self, gate_cfg: dict) -> None:
+        """Phase durations (stage/approach/lift) the controllers interpolate over, from the gate config."""
+
     def stabilize(self) -> None:
         """Settle all worlds (robots standing, object on its support); mission clock starts after."""
 

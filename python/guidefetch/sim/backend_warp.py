@@ -66,7 +66,7 @@ def _import_warp(device: str | None):
         import mujoco_warp as mjw
     except ImportError as e:
         raise BackendUnavailable(f"backend warp: needs warp-lang and mujoco-warp importable; found: {e}") from None
-    wp.config.quiet = True
+    setattr(wp.config, "quiet", True)          # not in warp's config stubs
     wp.init()
     dev = device or os.environ.get("GUIDEFETCH_WARP_DEVICE") or "cuda:0"
     if dev.startswith("cuda") and wp.get_cuda_device_count() == 0:
@@ -248,7 +248,7 @@ class WarpBackend:
         from guidefetch.sim.grasp import GraspConfig
 
         self.grasp_cfg = GraspConfig()
-        self.exec_cfg = None
+        self.exec_cfg: dict | None = None
 
         # --- model with batched per-world fields --------------------------------------------------
         scale = float(getattr(self.cfg, "fault_object_mass_scale", 1.0))
@@ -273,7 +273,7 @@ class WarpBackend:
         self.time_s = 0.0
         self.steps_total = 0
         self.setup_s = time.perf_counter() - t0
-        self.compile_s = None       # first graph capture / first launch (kernel compile), set lazily
+        self.compile_s: float | None = None       # first graph capture / first launch (kernel compile), set lazily
 
     # -- setup ------------------------------------------------------------------------------------
     def _check_field_layout(self) -> None:

@@ -58,11 +58,11 @@ def smooth01(u: wp.float64) -> wp.float64:
 
 
 @wp.func
-def route_sample(wpts: wp.array4d(dtype=wp.float64), cum: wp.array3d(dtype=wp.float64),
-                 count: wp.array2d(dtype=wp.int32), length: wp.array2d(dtype=wp.float64),
+def route_sample(wpts: wp.array4d[wp.float64], cum: wp.array3d[wp.float64],
+                 count: wp.array2d[wp.int32], length: wp.array2d[wp.float64],
                  w: int, r: int, s_in: wp.float64, blend: wp.float64) -> wp.vec3d:
     """(x, y, heading) at arc length ``s_in`` on route ``r`` of world ``w`` (RouteTable.sample)."""
-    W = cum.shape[2]
+    W = cum.shape[2]  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
     L = length[w, r]
     s = wp.clamp(s_in, wp.float64(0.0), L)
     last_seg = wp.max(count[w, r] - 2, 0)
@@ -112,35 +112,35 @@ def yaw_quat64(yaw: wp.float64) -> wp.vec4d:
 
 @wp.kernel
 def control_tick(
-    cmd: wp.array2d(dtype=wp.float64), par: wp.array(dtype=wp.float64),
-    wpts: wp.array4d(dtype=wp.float64), cum: wp.array3d(dtype=wp.float64),
-    count: wp.array2d(dtype=wp.int32), length: wp.array2d(dtype=wp.float64),
-    offset: wp.array3d(dtype=wp.float64),           # (nworld, 2 robots, 2)
-    stand_q: wp.array2d(dtype=wp.float64),          # (2 robots, 3) hip thigh calf
-    leg_phase: wp.array(dtype=wp.float64),          # (4,) legs in actuator order
-    leg_act: wp.array2d(dtype=wp.int32),            # (2 robots, 12)
-    arm_act: wp.array(dtype=wp.int32), finger_act: wp.array(dtype=wp.int32),
-    arm_key: wp.array3d(dtype=wp.float64),          # (nworld, 5, 6)
-    snap: wp.array3d(dtype=wp.float64),             # previous tick's rows (sync capture)
+    cmd: wp.array2d[wp.float64], par: wp.array[wp.float64],
+    wpts: wp.array4d[wp.float64], cum: wp.array3d[wp.float64],
+    count: wp.array2d[wp.int32], length: wp.array2d[wp.float64],
+    offset: wp.array3d[wp.float64],           # (nworld, 2 robots, 2)
+    stand_q: wp.array2d[wp.float64],          # (2 robots, 3) hip thigh calf
+    leg_phase: wp.array[wp.float64],          # (4,) legs in actuator order
+    leg_act: wp.array2d[wp.int32],            # (2 robots, 12)
+    arm_act: wp.array[wp.int32], finger_act: wp.array[wp.int32],
+    arm_key: wp.array3d[wp.float64],          # (nworld, 5, 6)
+    snap: wp.array3d[wp.float64],             # previous tick's rows (sync capture)
     nsub: int,
     # transport / gait / sync state (in-out)
-    t_route: wp.array2d(dtype=wp.int32), t_s: wp.array2d(dtype=wp.float64),
-    t_xy: wp.array3d(dtype=wp.float64), t_yaw: wp.array2d(dtype=wp.float64),
-    travelled: wp.array2d(dtype=wp.float64), phase: wp.array2d(dtype=wp.float64),
-    was_sync: wp.array(dtype=wp.int32), sync_rel: wp.array2d(dtype=wp.float64),
-    sync_q: wp.array2d(dtype=wp.float64),
-    was_active: wp.array(dtype=wp.int32), frozen_qpos: wp.array2d(dtype=wp.float32),
-    qpos: wp.array2d(dtype=wp.float32),
+    t_route: wp.array2d[wp.int32], t_s: wp.array2d[wp.float64],
+    t_xy: wp.array3d[wp.float64], t_yaw: wp.array2d[wp.float64],
+    travelled: wp.array2d[wp.float64], phase: wp.array2d[wp.float64],
+    was_sync: wp.array[wp.int32], sync_rel: wp.array2d[wp.float64],
+    sync_q: wp.array2d[wp.float64],
+    was_active: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
+    qpos: wp.array2d[wp.float32],
     # outputs
-    mocap_seq: wp.array3d(dtype=wp.float64),        # (nworld, nsub, 2 robots * 7): pos(3) quat(4)
-    progress: wp.array3d(dtype=wp.float64),         # (nworld, nsub, 2)
-    ctrl: wp.array2d(dtype=wp.float32),
+    mocap_seq: wp.array3d[wp.float64],        # (nworld, nsub, 2 robots * 7): pos(3) quat(4)
+    progress: wp.array3d[wp.float64],         # (nworld, nsub, 2)
+    ctrl: wp.array2d[wp.float32],
 ):
     w = wp.tid()
     active = cmd[w, CMD_ACTIVE] > wp.float64(0.5)
     if not active:
         if was_active[w] != 0:      # freeze the state reached at the end of the last active tick
-            for j in range(qpos.shape[1]):
+            for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
                 frozen_qpos[w, j] = qpos[w, j]
             was_active[w] = 0
         return
@@ -285,10 +285,10 @@ def control_tick(
 
 
 @wp.kernel
-def apply_substep(cmd: wp.array2d(dtype=wp.float64), mocap_seq: wp.array3d(dtype=wp.float64),
-                  mocap_id: wp.array(dtype=wp.int32), k: int, frozen_qpos: wp.array2d(dtype=wp.float32),
-                  qpos: wp.array2d(dtype=wp.float32), qvel: wp.array2d(dtype=wp.float32),
-                  mocap_pos: wp.array2d(dtype=wp.vec3), mocap_quat: wp.array2d(dtype=wp.quat)):
+def apply_substep(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
+                  mocap_id: wp.array[wp.int32], k: int, frozen_qpos: wp.array2d[wp.float32],
+                  qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
+                  mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat]):
     """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest."""
     w = wp.tid()
     if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
@@ -300,17 +300,17 @@ def apply_substep(cmd: wp.array2d(dtype=wp.float64), mocap_seq: wp.array3d(dtype
             mocap_quat[w, mid] = wp.quat(wp.float32(mocap_seq[w, k, b + 3]), wp.float32(mocap_seq[w, k, b + 4]),
                                          wp.float32(mocap_seq[w, k, b + 5]), wp.float32(mocap_seq[w, k, b + 6]))
     else:
-        for j in range(qpos.shape[1]):
+        for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
             qpos[w, j] = frozen_qpos[w, j]
-        for j in range(qvel.shape[1]):
+        for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
             qvel[w, j] = wp.float32(0.0)
 
 
 @wp.kernel
-def write_snapshot(cmd: wp.array2d(dtype=wp.float64), sens: wp.array2d(dtype=wp.float32),
-                   sadr: wp.array(dtype=wp.int32), progress: wp.array3d(dtype=wp.float64),
-                   clock: wp.array(dtype=wp.float64), par: wp.array(dtype=wp.float64), k: int,
-                   snap: wp.array3d(dtype=wp.float64)):
+def write_snapshot(cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32],
+                   sadr: wp.array[wp.int32], progress: wp.array3d[wp.float64],
+                   clock: wp.array[wp.float64], par: wp.array[wp.float64], k: int,
+                   snap: wp.array3d[wp.float64]):
     """Row ``k`` of the tick's snapshot from the sensors of substep ``k`` (CpuBackend.tick)."""
     w = wp.tid()
     if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
@@ -340,18 +340,18 @@ def write_snapshot(cmd: wp.array2d(dtype=wp.float64), sens: wp.array2d(dtype=wp.
 
 
 @wp.kernel
-def tick_end(cmd: wp.array2d(dtype=wp.float64), t_yaw: wp.array2d(dtype=wp.float64),
-             sync_rel: wp.array2d(dtype=wp.float64), sync_q: wp.array2d(dtype=wp.float64),
+def tick_end(cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64],
+             sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
              obj_qadr: int, obj_dadr: int, nsub: int,
-             qpos: wp.array2d(dtype=wp.float32), qvel: wp.array2d(dtype=wp.float32),
-             snap: wp.array3d(dtype=wp.float64)):
+             qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
+             snap: wp.array3d[wp.float64]):
     """Object synchronized to the end effector after the last substep (CpuBackend._sync); frozen
     worlds repeat their last row in every substep row."""
     w = wp.tid()
     last = nsub - 1
     if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
         for k in range(last):
-            for f in range(snap.shape[2]):
+            for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
                 snap[w, k, f] = snap[w, last, f]
         return
     if cmd[w, CMD_SYNC] < wp.float64(0.5):
@@ -372,6 +372,6 @@ def tick_end(cmd: wp.array2d(dtype=wp.float64), t_yaw: wp.array2d(dtype=wp.float
 
 
 @wp.kernel
-def advance_clock(clock: wp.array(dtype=wp.float64), par: wp.array(dtype=wp.float64), nsub: int):
+def advance_clock(clock: wp.array[wp.float64], par: wp.array[wp.float64], nsub: int):
     """Mission clock: ``time_s = t[-1]`` with ``t = time_s + dt * arange(1, nsub + 1)`` (CPU)."""
     clock[0] = clock[0] + par[P_DT] * wp.float64(nsub)
