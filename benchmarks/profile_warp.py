@@ -41,8 +41,6 @@ def parse_variant(v: str) -> tuple[dict, dict]:
             kw["solver_iterations"] = int(x)
         elif k == "jac":
             kw["jacobian"] = x
-        elif k == "boxbox":
-            kw["box_box"] = x
         elif k in ("ncon", "njmax"):
             kw[{"ncon": "nconmax", "njmax": "njmax"}[k]] = int(x)
         else:
@@ -90,7 +88,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     for k, x in opt.items():
         getattr(be.m.opt, k).fill_(x)
     ov = {**kw, **opt, "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
-          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box}
+          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax}
     be.set_executor_config(gates)
     ids = [registry_ids(e.scene) for e in eps]
     ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
@@ -169,7 +167,7 @@ def pick(path: str) -> str:
     best = min(rows, key=lambda r: r["split_median_us"]["tick"])
     o = best["overrides"]
     return (f"export GUIDEFETCH_WARP_JACOBIAN={o['effective_jacobian']} GUIDEFETCH_WARP_NCONMAX={o['effective_nconmax']} "
-            f"GUIDEFETCH_WARP_NJMAX={o['effective_njmax']} GUIDEFETCH_WARP_BOX_BOX={o.get('effective_box_box', 'ccd')}; echo 'profile: fastest layout {best['variant']} "
+            f"GUIDEFETCH_WARP_NJMAX={o['effective_njmax']}; echo 'profile: fastest layout {best['variant']} "
             f"({best['split_median_us']['tick']:.0f} us/tick)'")
 
 

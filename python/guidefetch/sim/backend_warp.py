@@ -198,8 +198,8 @@ class WarpBackend:
     def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
                  gait: str = "scripted", device: str | None = None, use_graph: bool | None = None,
                  solver_iterations: int | None = None, jacobian: str | None = None,
-                 nconmax: int | None = None, njmax: int | None = None, box_box: str | None = None):
-        """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` / ``box_box`` override
+                 nconmax: int | None = None, njmax: int | None = None):
+        """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` override
         constants.WARP_* (benchmarks and profiles only: run records carry the constants)."""
         if gait != "scripted":
             raise ConfigError(f"backend warp: gait {gait!r} is not implemented as a kernel; expected 'scripted' "
@@ -263,13 +263,6 @@ class WarpBackend:
             self.solver_iterations = int(solver_iterations or C.WARP_SOLVER_ITERATIONS)
             self.m.opt.iterations = self.solver_iterations
             self.m.opt.warn_overflow = int(self.m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
-            # box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
-            # convex CCD path to the primitive box-box collider when NATIVECCD is disabled
-            self.box_box = box_box or C.WARP_BOX_BOX
-            if self.box_box not in ("primitive", "ccd"):
-                raise ConfigError(f"backend warp: box_box expected 'primitive' or 'ccd'; found {self.box_box!r}")
-            if self.box_box == "primitive":
-                self.m.opt.disableflags = int(self.m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
             self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
             self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
             self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)

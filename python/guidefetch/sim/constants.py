@@ -41,11 +41,7 @@ WARP_JACOBIAN = os.environ.get("GUIDEFETCH_WARP_JACOBIAN", "auto")
 # an error naming it (WarpBackend checks d.overflow every tick); nothing is silently truncated.
 WARP_NCONMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NCONMAX", "64"))
 WARP_NJMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NJMAX", "256"))
-# Box-box contacts on the warp backend: "primitive" is mujoco_warp's port of C MuJoCo's box-box
-# collider (mjc_BoxBox, what the CPU backend uses); "ccd" is mujoco_warp's default, its general
-# convex (GJK/EPA) path. Cylinder-box pairs are convex on both backends either way.
-WARP_BOX_BOX = os.environ.get("GUIDEFETCH_WARP_BOX_BOX", "ccd")
-# (the GUIDEFETCH_WARP_* variables exist for benchmarks/profile_warp.py; run records carry
+# (the four GUIDEFETCH_WARP_* variables exist for benchmarks/profile_warp.py; run records carry
 # the values in effect, as every constant here)
 
 # --- collision bits (contype / conaffinity) ------------------------------------------------------
