@@ -58,6 +58,8 @@ def kernel_breakdown(be, commands) -> dict:
         be._launch_tick()
     wp.synchronize_device(be.device)
     res = wp.timing_end()
+    if (be._overflow_np & be._overflow_fatal).any():
+        be._raise_overflow()
     agg: dict = defaultdict(lambda: [0.0, 0])
     for r in res:
         name = re.sub(r"_[0-9a-f]{8}$", "", r.name.split("__locals__")[-1])
@@ -119,6 +121,8 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
         d = e = time.perf_counter()
         wp.synchronize_device(be.device)
         f = time.perf_counter()
+        if (be._overflow_np & be._overflow_fatal).any():   # as WarpBackend.tick: never time dropped contacts
+            be._raise_overflow()
         be.time_s += be.dt_s * be.nsub
         commands = ex.step(be._snap_np)
         g = time.perf_counter()

@@ -186,8 +186,9 @@ def test_stripped_model_drops_cameras_lights_and_takes_the_jacobian_layout():
 
 
 @pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
-def test_buffer_overflow_stops_the_run_naming_the_worlds():
-    """Too-small contact/constraint buffers drop contacts: the backend must refuse to go on."""
+def test_buffer_overflow_in_stabilization_stops_the_run():
+    """Too-small contact/constraint buffers drop contacts: the backend must refuse to go on, and
+    say which buffer (the contact pool is shared by all worlds; constraint rows are per world)."""
     from guidefetch.errors import BackendError
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_warp import WarpBackend
@@ -196,8 +197,36 @@ def test_buffer_overflow_stops_the_run_naming_the_worlds():
     wb = WarpBackend([WorldSpec("home", "parallel", perturbation("home", 0))], device="cpu", nconmax=1, njmax=2)
     wb.m.opt.warn_overflow = 0          # the kernel printf is not what is tested
     wb.set_executor_config({"stage_s": 1.5, "approach_s": 2.0, "lift_s": 1.5})
-    with pytest.raises(BackendError, match=r"overflow .*home/parallel.*nconmax=1"):
+    with pytest.raises(BackendError, match=r"contact pool holds 1 x 1 worlds.*njmax=2.*home/parallel"):
         wb.stabilize(keyframes=False)
+
+
+def _idle_commands(n: int) -> dict:
+    return {"mode": np.zeros((n, 2)), "route": -np.ones((n, 2)), "mode_elapsed_s": np.zeros((n, 2)),
+            "active": np.ones(n, bool), "sync_object": np.zeros(n, bool)}
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_tick_checks_overflow_every_tick_and_iteration_limits_are_not_fatal():
+    from guidefetch.errors import BackendError
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.perturb import perturbation
+
+    ws = [WorldSpec("home", "parallel", perturbation("home", 0)),
+          WorldSpec("hospital", "sequential", perturbation("hospital", 0))]
+    wb = WarpBackend(ws, device="cpu")
+    wb.set_executor_config({"stage_s": 1.5, "approach_s": 2.0, "lift_s": 1.5})
+    wb.stabilize(keyframes=False)
+    OT = wb.mjw.OverflowType
+    # stabilization's iteration-limit bits are cleared: cap counts start with the mission
+    assert not wb.solver_cap_hits().any() and not wb.linesearch_cap_hits().any()
+    wb.d.overflow.assign(np.array([int(OT.ITERATIONS) | int(OT.LS_ITERATIONS), 0], np.int32))
+    wb.tick(_idle_commands(2))           # iteration limits are budgets: counted, never fatal
+    assert wb.solver_cap_hits()[0] and wb.linesearch_cap_hits()[0]
+    wb.d.overflow.assign(np.array([0, int(OT.NEFC)], np.int32))   # as if world 1 overflowed njmax
+    with pytest.raises(BackendError, match=r"1 world\(s\) exceeded njmax=.*hospital/sequential"):
+        wb.tick(_idle_commands(2))
 
 
 @pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")

@@ -165,6 +165,7 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
                 "physics_floor_mission_s": longest_steps * ml, "loop_over_mission_floor": loop_s / (longest_steps * ml)}
     if backend == "warp":
         out["solver_cap_worlds"] = int(np.count_nonzero(be.solver_cap_hits()))
+        out["linesearch_cap_worlds"] = int(np.count_nonzero(be.linesearch_cap_hits()))
     return out
 
 

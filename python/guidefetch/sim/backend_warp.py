@@ -366,7 +366,13 @@ class WarpBackend:
         # dropped contacts or constraints, i.e. wrong physics, so it stops the run (tick)
         self.overflow_host = wp.zeros(n, dtype=wp.int32, device="cpu", pinned=pinned)
         self._overflow_np = self.overflow_host.numpy()
-        self._overflow_fatal = int(self.mjw.OverflowType.ALL) & ~int(self.mjw.OverflowType.ITERATIONS)
+        OT = self.mjw.OverflowType
+        # solver/line-search iteration limits are budgets, not buffers: counted (solver_cap_hits), not fatal
+        self._overflow_soft = int(OT.ITERATIONS) | int(OT.LS_ITERATIONS)
+        self._overflow_fatal = int(OT.ALL) & ~self._overflow_soft
+        # contacts live in ONE pool of nconmax x nworld shared by all worlds; mujoco_warp flags every
+        # world when the pool overflows, so those flags name no culprit world
+        self._overflow_pool = int(OT.BROADPHASE) | int(OT.NARROWPHASE)
         self.par = A(np.zeros(WK.NPAR))
 
     def _params(self) -> np.ndarray:
@@ -467,6 +473,7 @@ class WarpBackend:
         self._overflow_np[:] = self.d.overflow.numpy()
         if (self._overflow_np & self._overflow_fatal).any():
             self._raise_overflow()
+        self._clear_soft_overflow()                 # iteration-cap counts start with the mission
         self.steps_total += n_ticks * self.nsub * self.nworld
         if keyframes:
             t0 = time.perf_counter()
@@ -511,21 +518,35 @@ class WarpBackend:
         self.time_s = self.time_s + self.dt_s * self.nsub
         return self._snap_np
 
+    def _clear_soft_overflow(self) -> None:
+        """Drop the (sticky) iteration-limit bits of d.overflow, keeping any others."""
+        ov = self.d.overflow.numpy() & ~self._overflow_soft
+        self.d.overflow.assign(ov.astype(np.int32))
+        self._overflow_np[:] = ov
+
     def _raise_overflow(self) -> None:
         from guidefetch.errors import BackendError
 
         flags = self._overflow_np & self._overflow_fatal
-        bad = np.nonzero(flags)[0]
-        names = [f.name for f in self.mjw.OverflowType if f.value and (int(np.bitwise_or.reduce(flags)) & f.value)
-                 and f.name not in ("ALL", "NONE")]
-        raise BackendError(
-            f"backend warp: mujoco_warp buffer overflow ({', '.join(names)}) in {bad.size} world(s), first "
-            f"{[self.worlds[i].scene + '/' + self.worlds[i].schedule for i in bad[:3]]} at t={self.time_s:.2f} s; "
-            f"contacts or constraints were dropped. Expected at most nconmax={self.nconmax} contacts and "
-            f"njmax={self.njmax} constraint rows per world: raise GUIDEFETCH_WARP_NCONMAX / GUIDEFETCH_WARP_NJMAX "
-            "(constants.WARP_NCONMAX_PER_WORLD / WARP_NJMAX_PER_WORLD)")
+        allf = int(np.bitwise_or.reduce(flags))
+        names = [f.name for f in self.mjw.OverflowType
+                 if f.value and (allf & f.value) and f.name not in ("ALL", "NONE")]
+        where = f"within the {self.time_s + self.dt_s * self.nsub:.2f} s tick"
+        parts = []
+        if allf & self._overflow_pool:
+            nacon = int(self.d.nacon.numpy()[0])
+            parts.append(f"the shared contact pool holds {self.nconmax} x {self.nworld} worlds = "
+                         f"{self.nconmax * self.nworld} contacts and {nacon} were detected; raise "
+                         "GUIDEFETCH_WARP_NCONMAX (constants.WARP_NCONMAX_PER_WORLD)")
+        rest = np.nonzero(flags & ~self._overflow_pool)[0]
+        if rest.size:
+            parts.append(f"{rest.size} world(s) exceeded njmax={self.njmax} constraint rows or another per-world "
+                         f"buffer, first {[self.worlds[i].scene + '/' + self.worlds[i].schedule for i in rest[:3]]}; "
+                         "raise GUIDEFETCH_WARP_NJMAX (constants.WARP_NJMAX_PER_WORLD)")
+        raise BackendError(f"backend warp: mujoco_warp buffer overflow ({', '.join(names)}) {where}; contacts or "
+                           f"constraints were dropped, so the physics is wrong: " + "; ".join(parts))
 
-    _STATE = ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "time", "qacc_warmstart")
+    _STATE = ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "time", "qacc_warmstart", "overflow")
 
     def physics_step_latency_s(self, repeats: int = 30) -> float:
         """Median wall time of ONE batched physics step (the nsub-step physics graph / nsub), warm.
@@ -549,8 +570,13 @@ class WarpBackend:
         return self.d.solver_niter.numpy()
 
     def solver_cap_hits(self) -> np.ndarray:
-        """``(nworld,)`` bool: the world's solve stopped at the iteration cap at least once (sticky)."""
+        """``(nworld,)`` bool: since the mission clock started, the world's solve stopped at the
+        Newton iteration cap at least once (stabilization is not counted)."""
         return (self.d.overflow.numpy() & int(self.mjw.OverflowType.ITERATIONS)) != 0
+
+    def linesearch_cap_hits(self) -> np.ndarray:
+        """``(nworld,)`` bool: since the mission clock started, a line search stopped at its limit."""
+        return (self.d.overflow.numpy() & int(self.mjw.OverflowType.LS_ITERATIONS)) != 0
 
     def paths_m(self) -> dict[str, np.ndarray]:
         t = self.travelled.numpy()
