@@ -247,6 +247,33 @@ def test_run_batch_repairs_a_torn_tail_before_resuming(tmp_path, capfd):
         [e.key for e in eps]
 
 
+def test_resume_refuses_a_run_written_with_another_configuration(tmp_path):
+    from guidefetch.sim.runner import run_batch
+
+    eps = [Episode("home", s, "scripted", sh) for s in (0, 1) for sh in ("sequential", "parallel")]
+    _fill_store_for(eps, tmp_path / "run")
+    run_batch(eps, tmp_path / "run", resume=True, progress=False)      # writes the manifest; nothing to run
+    again = run_batch(eps, tmp_path / "run", resume=True, progress=False)   # same configuration: fine
+    assert again["ran"] == 0
+    before = (tmp_path / "run" / "manifest.json").read_text()
+    with pytest.raises(ConfigError, match=r"different backend/configuration \(config\.gates\.lift_min_m"):
+        run_batch(eps, tmp_path / "run", resume=True, progress=False, gate_overrides={"lift_min_m": 0.01})
+    with pytest.raises(ConfigError, match=r"backend: 'cpu' -> 'warp'"):
+        run_batch(eps, tmp_path / "run", resume=True, progress=False, backend="warp")
+    assert (tmp_path / "run" / "manifest.json").read_text() == before     # the refused resume wrote nothing
+
+
+def test_a_second_writer_of_the_same_run_is_refused(tmp_path):
+    from guidefetch.sim.runner import run_batch, run_dir_lock
+
+    eps = [Episode("home", 0, "scripted", "parallel")]
+    _fill_store_for(eps, tmp_path / "run")
+    with run_dir_lock(tmp_path / "run"):                 # as if another process were mid-run
+        with pytest.raises(ConfigError, match=r"another guidefetch process is writing this run \(pid \d+\)"):
+            run_batch(eps, tmp_path / "run", resume=True, progress=False)
+    assert run_batch(eps, tmp_path / "run", resume=True, progress=False)["ran"] == 0   # released: fine
+
+
 # ---------------------------------------------------------------- manifests: temp -> fsync -> rename
 
 def test_manifest_write_order_is_temp_fsync_rename_dirsync(tmp_path, monkeypatch):

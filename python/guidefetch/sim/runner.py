@@ -124,6 +124,85 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
     if store.path.exists() and not resume:
         raise ConfigError(f"{store.path} exists: pass --resume to continue that run, or choose a new --out")
     out.mkdir(parents=True, exist_ok=True)
+    with run_dir_lock(out):
+        return _run_batch_locked(out, store, episodes, backend, llm_config, controller, gate_overrides,
+                                 progress, backend_kw, perturbation)
+
+
+class run_dir_lock:
+    """Exclusive ``fcntl`` lock on ``RUN/.lock`` for the duration of a batch: a second process
+    (e.g. a second ``--resume`` of the same run) fails at once instead of interleaving records.
+    The lock dies with its process, so a killed run never leaves a stale lock behind."""
+
+    def __init__(self, run_dir: Path):
+        self.path = Path(run_dir) / ".lock"
+        self.f = None
+
+    def __enter__(self):
+        import fcntl
+        import os
+
+        self.f = open(self.path, "a+")
+        try:
+            fcntl.flock(self.f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.f.seek(0)
+            holder = self.f.read().strip() or "unknown"
+            self.f.close()
+            raise ConfigError(f"{self.path.parent}: another guidefetch process is writing this run ({holder}); "
+                              "wait for it to finish, or choose a new --out") from None
+        self.f.seek(0)
+        self.f.truncate()
+        self.f.write(f"pid {os.getpid()}\n")
+        self.f.flush()
+        return self
+
+    def __exit__(self, *exc):
+        import fcntl
+
+        fcntl.flock(self.f, fcntl.LOCK_UN)
+        self.f.close()
+        return False
+
+
+def _config_diffs(old, new, prefix: str = "") -> list[str]:
+    """Dotted paths where two JSON values differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new)):
+            out += _config_diffs(old.get(k), new.get(k), f"{prefix}{k}.")
+        return out
+    if old == new:
+        return []
+
+    def short(v) -> str:
+        r = repr(v)
+        return r if len(r) <= 60 else r[:57] + "..."
+    return [f"{prefix[:-1]}: {short(old)} -> {short(new)}"]
+
+
+def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
+    """A run's records must share one backend and one configuration: refuse to resume a run
+    written with others (every gate threshold, controller and sim constant is compared)."""
+    path = out / "manifest.json"
+    if not path.exists():
+        return
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return                      # unreadable manifest: the records themselves carry their config
+    if not isinstance(old, dict) or "backend" not in old or "config" not in old:
+        return                      # not a run manifest of this schema: nothing to compare against
+    diffs = _config_diffs({"backend": old.get("backend"), "config": old.get("config")},
+                          json.loads(json.dumps({"backend": backend, "config": config})))
+    if diffs:
+        shown = "; ".join(diffs[:5]) + (f"; ... {len(diffs) - 5} more" if len(diffs) > 5 else "")
+        raise ConfigError(f"--resume: {path} was written with a different backend/configuration ({shown}); "
+                          "records of one run must share one configuration: choose a new --out")
+
+
+def _run_batch_locked(out, store, episodes, backend, llm_config, controller, gate_overrides, progress,
+                      backend_kw, perturbation) -> dict:
     store.repair()
     done = store.done_keys()
     todo = [e for e in episodes if e.key not in done]
@@ -131,6 +210,8 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
     gates = json.loads(_core.gate_config_json()) | (gate_overrides or {})
     version = code_version()
     config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config()}
+    if store.path.exists():
+        _check_resume_manifest(out, backend, config)
     write_json_atomic(out / "manifest.json", {
         "code_version": version, "backend": backend, "config": config, "schema_version": SCHEMA_VERSION,
         "episodes": [e.to_json() for e in episodes], "argv": sys.argv,
