@@ -58,14 +58,12 @@ def kernel_breakdown(be, commands) -> dict:
         be._launch_tick()
     wp.synchronize_device(be.device)
     res = wp.timing_end()
-    if (be._overflow_np & be._overflow_fatal).any():
-        be._raise_overflow()
+    be._finish_tick(int(commands["active"].sum()))
     agg: dict = defaultdict(lambda: [0.0, 0])
     for r in res:
         name = re.sub(r"_[0-9a-f]{8}$", "", r.name.split("__locals__")[-1])
         agg[name][0] += r.elapsed
         agg[name][1] += 1
-    be.time_s += be.dt_s * be.nsub
     tot = sum(v[0] for v in agg.values())
     rows = sorted(((k, v[0], v[1]) for k, v in agg.items()), key=lambda r: -r[1])
     return {"gpu_ms_total": tot, "nactivities": len(res),
@@ -86,7 +84,6 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     worlds = [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps]
     kw, opt = parse_variant(variant)
     be = WarpBackend(worlds, **kw)
-    wp = be.wp
     for k, x in opt.items():
         getattr(be.m.opt, k).fill_(x)
     ov = {**kw, **opt, "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
@@ -114,20 +111,17 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             commands = ex.step(be._snap_np)
             ticks += 1
             continue
+        # WarpBackend.tick in its three stages, timed apart
         a = time.perf_counter()
         be._pack_commands(commands)
-        b = c = time.perf_counter()
+        b = time.perf_counter()
         be._run("tick")                 # the graph holds the H2D and D2H copies
-        d = e = time.perf_counter()
-        wp.synchronize_device(be.device)
-        f = time.perf_counter()
-        if (be._overflow_np & be._overflow_fatal).any():   # as WarpBackend.tick: never time dropped contacts
-            be._raise_overflow()
-        be.time_s += be.dt_s * be.nsub
-        commands = ex.step(be._snap_np)
-        g = time.perf_counter()
-        for k, v in (("pack", b - a), ("launch", d - c), ("wait", f - e),
-                     ("exec", g - f), ("tick", g - a)):
+        c = time.perf_counter()
+        snap = be._finish_tick(int(commands["active"].sum()))   # wait + overflow check
+        d = time.perf_counter()
+        commands = ex.step(snap)
+        e = time.perf_counter()
+        for k, v in (("pack", b - a), ("launch", c - b), ("wait", d - c), ("exec", e - d), ("tick", e - a)):
             split[k].append(v)
         ticks += 1
         if ticks % niter_every == 0:

@@ -19,7 +19,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import IO, Iterable, Iterator
 
 from guidefetch.errors import ConfigError, RecordError
 
@@ -109,6 +109,27 @@ def _fsync_dir(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def try_lock_exclusive(path: Path, note: str = "") -> IO | None:
+    """Open ``path`` and take an exclusive, non-blocking ``flock`` on it: the open file (close it
+    to release) or ``None`` if another live process holds it. The kernel drops the lock when its
+    holder dies, so a killed run never leaves a stale lock. ``note`` (e.g. the pid) is written
+    into the file for whoever finds it locked."""
+    import fcntl
+
+    f = open(path, "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        return None
+    if note:
+        f.seek(0)
+        f.truncate()
+        f.write(note + "\n")
+        f.flush()
+    return f
 
 
 def write_json_atomic(path: Path, obj) -> None:

@@ -41,7 +41,7 @@ def run(args) -> int:
                              ("max_attempts", args.llm_max_attempts)) if v}
     from guidefetch.sim.controllers import ControllerConfig
 
-    kw = {"nthread": args.threads} if args.backend == "cpu" else {"gait": args.gait}
+    kw = {"nthread": args.threads} if args.backend == "cpu" else {}
     summary = run_batch(episodes, args.out, backend=args.backend, resume=args.resume, llm_config=llm,
                         controller=ControllerConfig(gait=args.gait), gate_overrides=gates,
                         progress=not args.no_progress, backend_kw=kw)

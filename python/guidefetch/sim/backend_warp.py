@@ -196,11 +196,12 @@ class WarpBackend:
     name = "warp"
 
     def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
-                 gait: str = "scripted", device: str | None = None, use_graph: bool | None = None,
+                 gait: str | None = None, device: str | None = None, use_graph: bool | None = None,
                  solver_iterations: int | None = None, jacobian: str | None = None,
                  nconmax: int | None = None, njmax: int | None = None):
         """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` override
         constants.WARP_* (benchmarks and profiles only: run records carry the constants)."""
+        gait = gait or (controller.gait if controller else "scripted")
         if gait != "scripted":
             raise ConfigError(f"backend warp: gait {gait!r} is not implemented as a kernel; expected 'scripted' "
                               "(use --backend cpu for policy gaits)")
@@ -215,14 +216,14 @@ class WarpBackend:
         self.cfg = controller or K.ControllerConfig()
         self.worlds = list(worlds)
         self.nworld = n = len(worlds)
-        self.nsub = ns = int(self.cfg.control_substeps)
+        self.nsub = int(self.cfg.control_substeps)
         self.dt_s = C.TIMESTEP_S
         self.jacobian = jacobian or C.WARP_JACOBIAN
         self.mjm, scene_models = shared_mission_model({w.scene for w in worlds}, self.jacobian)
         mjm = self.mjm
         if abs(mjm.opt.timestep - self.dt_s) > 1e-12:
             raise ConfigError(f"backend warp: model timestep {mjm.opt.timestep} != TIMESTEP_S {self.dt_s}")
-        self.ix = ix = ModelIndex(mjm)
+        self.ix = ModelIndex(mjm)
         from guidefetch import _core
 
         self.fields = {f: i for i, f in enumerate(_core.SNAPSHOT_FIELDS)}
@@ -316,7 +317,6 @@ class WarpBackend:
 
     def _alloc(self, start, syaw) -> None:
         wp, n, ns, ix, WK = self.wp, self.nworld, self.nsub, self.ix, self.WK
-        cfg = self.cfg
         dev = self.device
         f64, i32 = wp.float64, wp.int32
 
@@ -507,11 +507,13 @@ class WarpBackend:
     def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
         """One control tick (module docstring). Returns the pinned host snapshot, a zero-copy view
         valid until the next call."""
-        wp = self.wp
         self._pack_commands(commands)
-        nact = int(np.count_nonzero(commands["active"]))
         self._run("tick")                           # H2D commands, controllers, physics, D2H snapshot
-        wp.synchronize_device(self.device)
+        return self._finish_tick(int(np.count_nonzero(commands["active"])))
+
+    def _finish_tick(self, nact: int) -> np.ndarray:
+        """Wait for the tick on the device, refuse overflowed physics, advance the counters."""
+        self.wp.synchronize_device(self.device)
         if (self._overflow_np & self._overflow_fatal).any():
             self._raise_overflow()
         self.steps_total += nact * self.nsub

@@ -102,7 +102,6 @@ class RouteTable:
         cum = self.cum_m[w, route]                          # (nworld, W)
         L = self.length_m[w, route]
         s = np.clip(s_m, 0.0, L[:, None])
-        W = wp.shape[1]
         # batched searchsorted: W (waypoints) is small, so a (nworld, k, W) comparison is cheap
         last_seg = np.maximum(self.count[w, route] - 2, 0)[:, None]   # padded tail has zero length
         seg = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, last_seg)

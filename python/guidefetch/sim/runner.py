@@ -11,8 +11,10 @@ everything finished and ``--resume`` reruns only what is missing.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,7 +23,7 @@ import numpy as np
 
 from guidefetch import _core
 from guidefetch.errors import ConfigError, PlanValidationError
-from guidefetch.runs import Episode, RecordStore, code_version, write_json_atomic
+from guidefetch.runs import Episode, RecordStore, code_version, try_lock_exclusive, write_json_atomic
 from guidefetch.sim import constants as C
 from guidefetch.sim.backend import WorldSpec, make_backend
 from guidefetch.sim.controllers import ControllerConfig
@@ -125,44 +127,55 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
         raise ConfigError(f"{store.path} exists: pass --resume to continue that run, or choose a new --out")
     out.mkdir(parents=True, exist_ok=True)
     with run_dir_lock(out):
-        return _run_batch_locked(out, store, episodes, backend, llm_config, controller, gate_overrides,
-                                 progress, backend_kw, perturbation)
+        store.repair()
+        done = store.done_keys()
+        todo = [e for e in episodes if e.key not in done]
+        controller = controller or ControllerConfig()
+        gates = json.loads(_core.gate_config_json()) | (gate_overrides or {})
+        version = code_version()
+        config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config()}
+        if store.path.exists():
+            _check_resume_manifest(out, backend, config)
+        write_json_atomic(out / "manifest.json", {
+            "code_version": version, "backend": backend, "config": config, "schema_version": SCHEMA_VERSION,
+            "episodes": [e.to_json() for e in episodes], "argv": sys.argv,
+        })
+        summary = {"episodes": len(episodes), "skipped_done": len(episodes) - len(todo), "ran": 0}
+        if not todo:
+            return summary
+        t_plan = time.perf_counter()
+        plans = scripted_plans([e for e in todo if e.provenance == "scripted"])
+        plans |= online_plans([e for e in todo if e.provenance == "online"], llm_config)
+        summary["plan_wall_s"] = time.perf_counter() - t_plan
+        perts = {(e.scene, e.seed): perturbation(e.scene, e.seed) for e in todo}
+        t0 = time.perf_counter()
+        sim_eps = [e for e in todo if plans[e.key].accepted]
+        for e in todo:
+            if not plans[e.key].accepted:
+                store.append(_record(e, plans[e.key], None, perts[(e.scene, e.seed)], config, backend, 0.0, version))
+        summary["plan_invalid"] = len(todo) - len(sim_eps)
+        if sim_eps:
+            summary |= _simulate(sim_eps, plans, perts, store, config, gates, controller, backend, version,
+                                 progress, backend_kw or {})
+        summary["ran"] = len(todo)
+        summary["wall_s"] = time.perf_counter() - t0
+        return summary
 
 
-class run_dir_lock:
-    """Exclusive ``fcntl`` lock on ``RUN/.lock`` for the duration of a batch: a second process
-    (e.g. a second ``--resume`` of the same run) fails at once instead of interleaving records.
-    The lock dies with its process, so a killed run never leaves a stale lock behind."""
-
-    def __init__(self, run_dir: Path):
-        self.path = Path(run_dir) / ".lock"
-        self.f = None
-
-    def __enter__(self):
-        import fcntl
-        import os
-
-        self.f = open(self.path, "a+")
-        try:
-            fcntl.flock(self.f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self.f.seek(0)
-            holder = self.f.read().strip() or "unknown"
-            self.f.close()
-            raise ConfigError(f"{self.path.parent}: another guidefetch process is writing this run ({holder}); "
-                              "wait for it to finish, or choose a new --out") from None
-        self.f.seek(0)
-        self.f.truncate()
-        self.f.write(f"pid {os.getpid()}\n")
-        self.f.flush()
-        return self
-
-    def __exit__(self, *exc):
-        import fcntl
-
-        fcntl.flock(self.f, fcntl.LOCK_UN)
-        self.f.close()
-        return False
+@contextlib.contextmanager
+def run_dir_lock(run_dir: Path):
+    """Exclusive lock on ``RUN/.lock`` for the duration of a batch: a second process (e.g. a
+    second ``--resume`` of the same run) fails at once instead of interleaving records."""
+    path = Path(run_dir) / ".lock"
+    f = try_lock_exclusive(path, f"pid {os.getpid()}")
+    if f is None:
+        holder = path.read_text().strip() or "unknown"
+        raise ConfigError(f"{path.parent}: another guidefetch process is writing this run ({holder}); "
+                          "wait for it to finish, or choose a new --out")
+    try:
+        yield
+    finally:
+        f.close()
 
 
 def _config_diffs(old, new, prefix: str = "") -> list[str]:
@@ -199,43 +212,6 @@ def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
         shown = "; ".join(diffs[:5]) + (f"; ... {len(diffs) - 5} more" if len(diffs) > 5 else "")
         raise ConfigError(f"--resume: {path} was written with a different backend/configuration ({shown}); "
                           "records of one run must share one configuration: choose a new --out")
-
-
-def _run_batch_locked(out, store, episodes, backend, llm_config, controller, gate_overrides, progress,
-                      backend_kw, perturbation) -> dict:
-    store.repair()
-    done = store.done_keys()
-    todo = [e for e in episodes if e.key not in done]
-    controller = controller or ControllerConfig()
-    gates = json.loads(_core.gate_config_json()) | (gate_overrides or {})
-    version = code_version()
-    config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config()}
-    if store.path.exists():
-        _check_resume_manifest(out, backend, config)
-    write_json_atomic(out / "manifest.json", {
-        "code_version": version, "backend": backend, "config": config, "schema_version": SCHEMA_VERSION,
-        "episodes": [e.to_json() for e in episodes], "argv": sys.argv,
-    })
-    summary = {"episodes": len(episodes), "skipped_done": len(episodes) - len(todo), "ran": 0}
-    if not todo:
-        return summary
-    t_plan = time.perf_counter()
-    plans = scripted_plans([e for e in todo if e.provenance == "scripted"])
-    plans |= online_plans([e for e in todo if e.provenance == "online"], llm_config)
-    summary["plan_wall_s"] = time.perf_counter() - t_plan
-    perts = {(e.scene, e.seed): perturbation(e.scene, e.seed) for e in todo}
-    t0 = time.perf_counter()
-    sim_eps = [e for e in todo if plans[e.key].accepted]
-    for e in todo:
-        if not plans[e.key].accepted:
-            store.append(_record(e, plans[e.key], None, perts[(e.scene, e.seed)], config, backend, 0.0, version))
-    summary["plan_invalid"] = len(todo) - len(sim_eps)
-    if sim_eps:
-        summary |= _simulate(sim_eps, plans, perts, store, config, gates, controller, backend, version,
-                             progress, backend_kw or {})
-    summary["ran"] = len(todo)
-    summary["wall_s"] = time.perf_counter() - t0
-    return summary
 
 
 def _simulate(eps, plans, perts, store, config, gates, controller, backend_name, version, progress, backend_kw):

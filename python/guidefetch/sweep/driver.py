@@ -37,7 +37,7 @@ from guidefetch.runs import code_version, write_json_atomic
 from guidefetch.sweep.config import SweepConfig
 from guidefetch.sweep.merge import MergedRecords, variant_dir
 from guidefetch.sweep.shard import Shard, plan_shards
-from guidefetch.sweep.worker import backend_kw, run_shard
+from guidefetch.sweep.worker import batch_kw, run_shard
 
 SWEEP_FILE = "sweep.json"
 STAGING_DIR = "staging"
@@ -108,7 +108,7 @@ def _run_local(cfg: SweepConfig, todo, merged: MergedRecords, progress: bool) ->
         # the full list goes in (run_batch skips recorded keys), so the manifest names every episode
         run_batch(cfg.episodes, variant_dir(merged.out, vid), backend=cfg.backend, resume=True,
                   gate_overrides=v.overrides, progress=progress,
-                  backend_kw=backend_kw(cfg.backend, cfg.gait, None))
+                  **batch_kw(cfg.backend, cfg.gait, None))
         merged.done[vid] = merged.stores[vid].done_keys()
 
 

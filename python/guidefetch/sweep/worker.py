@@ -12,7 +12,6 @@ The records of the shard are returned to the driver, which alone writes the merg
 """
 from __future__ import annotations
 
-import fcntl
 import os
 import socket
 import time
@@ -20,7 +19,7 @@ import uuid
 from pathlib import Path
 
 from guidefetch.errors import RecordError
-from guidefetch.runs import RecordStore, write_json_atomic
+from guidefetch.runs import RecordStore, try_lock_exclusive, write_json_atomic
 from guidefetch.sweep.shard import Shard
 
 
@@ -36,8 +35,13 @@ def _ray_ids() -> dict:
     return {}
 
 
-def backend_kw(backend: str, gait: str, threads: int | None) -> dict:
-    return {"nthread": threads, "gait": gait} if backend == "cpu" else {"gait": gait}
+def batch_kw(backend: str, gait: str, threads: int | None) -> dict:
+    """``run_batch`` keywords of a sweep batch: the gait goes into the controller config (so the
+    records say which gait ran), the thread count to the CPU backend."""
+    from guidefetch.sim.controllers import ControllerConfig
+
+    return {"controller": ControllerConfig(gait=gait),
+            "backend_kw": {"nthread": threads} if backend == "cpu" else {}}
 
 
 def run_shard(shard: Shard, variants: dict[str, dict], staging_root: str, *, backend: str = "cpu",
@@ -51,11 +55,9 @@ def run_shard(shard: Shard, variants: dict[str, dict], staging_root: str, *, bac
     t0 = time.perf_counter()
     root = Path(staging_root) / shard.id
     root.mkdir(parents=True, exist_ok=True)
-    lock = open(root / "lock", "a+")
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        work = root
-    except BlockingIOError:
+    lock = try_lock_exclusive(root / "lock")
+    work = root
+    if lock is None:
         work = root / f"attempt-{uuid.uuid4().hex[:8]}"  # another live attempt owns the shared folder
         work.mkdir()
     try:
@@ -66,7 +68,7 @@ def run_shard(shard: Shard, variants: dict[str, dict], staging_root: str, *, bac
         for vid, eps in shard.by_variant().items():
             d = work / vid
             summaries[vid] = run_batch(eps, d, backend=backend, resume=True, gate_overrides=variants[vid],
-                                       progress=progress, backend_kw=backend_kw(backend, gait, threads))
+                                       progress=progress, **batch_kw(backend, gait, threads))
             want = {e.key for e in eps}
             got = 0
             for rec in RecordStore(d).read():
@@ -80,4 +82,5 @@ def run_shard(shard: Shard, variants: dict[str, dict], staging_root: str, *, bac
         return {"shard": shard.id, "records": out, "pid": os.getpid(), "host": info["host"],
                 "wall_s": time.perf_counter() - t0, "batches": summaries, "dir": str(work)}
     finally:
-        lock.close()
+        if lock is not None:
+            lock.close()

@@ -13,6 +13,8 @@ Output directory layout (``--out DIR``):
 """
 from __future__ import annotations
 
+import collections
+
 import csv
 import json
 import math
@@ -54,6 +56,7 @@ class Trainer:
         from rsl_rl.algorithms import PPO
 
         self.task, self.num_envs, self.device, self.seed = task, num_envs, device, seed
+        self._hist: collections.deque = collections.deque(maxlen=self.THRESHOLD_WINDOW)   # threshold metrics
         self.cfg = cfg or TC.default_config(task)
         self.out = Path(out_dir)
         (self.out / "checkpoints").mkdir(parents=True, exist_ok=True)
@@ -102,9 +105,8 @@ class Trainer:
         keys = (["metric/success_rate"] if self.task == "guider-nav"
                 else ["metric/tracking_lin_vel_frac", "metric/tracking_ang_vel_frac"])
         thr = TC.NAV_SUCCESS_THRESHOLD if self.task == "guider-nav" else TC.TRACKING_THRESHOLD_FRAC
-        hist = self.__dict__.setdefault("_hist", [])
+        hist = self._hist
         hist.append([row.get(k, float("nan")) for k in keys])
-        del hist[:-self.THRESHOLD_WINDOW]
         if len(hist) < self.THRESHOLD_WINDOW:
             return False
         for j in range(len(keys)):
