@@ -25,6 +25,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 
@@ -41,8 +42,12 @@ def parse_variant(v: str) -> tuple[dict, dict]:
             kw["solver_iterations"] = int(x)
         elif k == "jac":
             kw["jacobian"] = x
+        elif k == "boxbox":
+            kw["box_box"] = x
         elif k in ("ncon", "njmax"):
             kw[{"ncon": "nconmax", "njmax": "njmax"}[k]] = int(x)
+        elif k in ("ccdit", "multiccd", "nocollide"):
+            kw["_diag_" + k] = x                 # diagnostic only (not a backend setting): see profile()
         else:
             opt[{"tol": "tolerance", "lstol": "ls_tolerance"}[k]] = float(x)
     return kw, opt
@@ -83,11 +88,31 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     t0 = time.perf_counter()
     worlds = [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps]
     kw, opt = parse_variant(variant)
-    be = WarpBackend(worlds, **kw)
+    diag = {k[6:]: kw.pop(k) for k in list(kw) if k.startswith("_diag_")}
+    if "nocollide" in diag:
+        # diagnostic: take one geom out of collision in the device model, to price its pairs
+        import guidefetch.sim.backend_warp as BW
+        real = BW.shared_mission_model
+
+        def patched(scenes, jacobian="auto"):
+            ref, per = real(scenes, jacobian)
+            g = mujoco.mj_name2id(ref, mujoco.mjtObj.mjOBJ_GEOM, diag["nocollide"])
+            ref.geom_contype[g] = ref.geom_conaffinity[g] = 0
+            return ref, per
+        BW.shared_mission_model = patched
+    try:
+        be = WarpBackend(worlds, **kw)
+    finally:
+        if "nocollide" in diag:
+            BW.shared_mission_model = real
+    if "ccdit" in diag:
+        be.m.opt.ccd_iterations = int(diag["ccdit"])
+    if diag.get("multiccd") == "off":
+        be.m.opt.disableflags = int(be.m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_MULTICCD)
     for k, x in opt.items():
         getattr(be.m.opt, k).fill_(x)
-    ov = {**kw, **opt, "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
-          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax}
+    ov = {**kw, **opt, **{"diag_" + k: x for k, x in diag.items()}, "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
+          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box}
     be.set_executor_config(gates)
     ids = [registry_ids(e.scene) for e in eps]
     ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
@@ -165,7 +190,7 @@ def pick(path: str) -> str:
     best = min(rows, key=lambda r: r["split_median_us"]["tick"])
     o = best["overrides"]
     return (f"export GUIDEFETCH_WARP_JACOBIAN={o['effective_jacobian']} GUIDEFETCH_WARP_NCONMAX={o['effective_nconmax']} "
-            f"GUIDEFETCH_WARP_NJMAX={o['effective_njmax']}; echo 'profile: fastest layout {best['variant']} "
+            f"GUIDEFETCH_WARP_NJMAX={o['effective_njmax']} GUIDEFETCH_WARP_BOX_BOX={o.get('effective_box_box', 'ccd')}; echo 'profile: fastest layout {best['variant']} "
             f"({best['split_median_us']['tick']:.0f} us/tick)'")
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from guidefetch.sim import constants as C
-from guidefetch.sim.model import SENSORS, build_mission_model, snapshot_sensor_layout
+from guidefetch.sim.model import SENSORS, SEPARATION_CUTOFF_M, build_mission_model, snapshot_sensor_layout
 from guidefetch.sim.registry import SCENES, REGISTRY_DIR, route_end_xy, scene_geometry, schedule_totals_m
 from guidefetch.sim.routes import check_clearance, segment_rect_distance_m
 from guidefetch.sim.scene_design import design_geometry
@@ -105,3 +105,37 @@ def test_registry_command_json(capsys):
     assert out["ok"] and {t["schedule"] for t in out["totals"]} == {"sequential", "parallel"}
     for r in out["registry"]["geometry"]["routes"].values():
         assert len(r["waypoints"]) >= 2 and r["length_m"] > 0
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_separation_probe_is_the_base_box(scene):
+    """The separation sensor measures ``object_base_probe`` (a sensor-only mesh twin of
+    ``object_base``) against the support; over random cup poses around the support, raised,
+    tilted and slightly sunk, it equals C MuJoCo's distance between the base box itself and the
+    support, and the probe never collides."""
+    m = build_mission_model(scene)
+    d = mujoco.MjData(m)
+    gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+    base, probe, support = gid("object_base"), gid("object_base_probe"), gid("pickup_support")
+    assert m.geom_contype[probe] == 0 and m.geom_conaffinity[probe] == 0
+    assert m.geom_type[probe] == mujoco.mjtGeom.mjGEOM_MESH
+    qa = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "handled_cup_joint")]
+    sa = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "separation")]
+    mujoco.mj_forward(m, d)
+    q0 = d.qpos[qa:qa + 7].copy()
+    rng = np.random.default_rng(0)
+    dists = []
+    for _ in range(200):
+        q = q0.copy()
+        q[:3] += rng.normal(0, [0.05, 0.05, 0.03])
+        q[2] = max(q[2], q0[2] - 0.002)
+        ax = rng.normal(size=3)
+        ang = rng.uniform(0, 0.6)
+        dq = np.r_[math.cos(ang / 2), math.sin(ang / 2) * ax / np.linalg.norm(ax)]
+        mujoco.mju_mulQuat(q[3:], dq, q0[3:].copy())
+        d.qpos[qa:qa + 7] = q
+        mujoco.mj_forward(m, d)
+        ref = mujoco.mj_geomDistance(m, d, base, support, SEPARATION_CUTOFF_M, None)
+        assert d.sensordata[sa] == pytest.approx(ref, abs=1e-8)
+        dists.append(ref)
+    assert min(dists) < 0 < max(dists)          # both penetrating and separated poses were checked

@@ -202,7 +202,7 @@ def test_buffer_overflow_in_stabilization_stops_the_run():
 
 
 def _idle_commands(n: int) -> dict:
-    return {"mode": np.zeros((n, 2)), "route": -np.ones((n, 2)), "mode_elapsed_s": np.zeros((n, 2)),
+    return {"mode": np.zeros((n, 2), np.int32), "route": -np.ones((n, 2), np.int32), "mode_elapsed_s": np.zeros((n, 2)),
             "active": np.ones(n, bool), "sync_object": np.zeros(n, bool)}
 
 
@@ -296,6 +296,47 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
     for i, s in enumerate(MIXED):
         d = np.abs(snap["cpu"][i, :, obj] - snap["warp"][i, :, obj]).max()
         assert d < 1e-3, f"{s}: object position warp vs cpu differs by {d} m during the grasp"
+    # separation above contact: the distance path (the probe mesh), which warp's primitive box-box
+    # collider would not give (it reads the 1 m cutoff off contact)
+    sep_w, sep_c = snap["warp"][:, lift, F["separation_m"]], snap["cpu"][:, lift, F["separation_m"]]
+    for i, s in enumerate(MIXED):
+        assert sep_c[i].max() > 0.01, f"{s}: the lift never raised the base 10 mm off the support"
+        d = np.abs(sep_w[i] - sep_c[i]).max()
+        assert d < 1e-3, f"{s}: separation warp vs cpu differs by {d} m during the lift (max cpu {sep_c[i].max()})"
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_finished_world_is_frozen_like_the_cpu_backend():
+    """Two worlds walk their routes; after a few ticks world 0 finishes (``active`` False). On
+    warp's CPU device its snapshot rows must repeat its last row and its state stay put, while
+    world 1 goes on, every row equal to the CPU backend's (the fused substep/snapshot kernels)."""
+    from guidefetch import _core
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_cpu import CpuBackend
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.perturb import perturbation
+
+    ws = [WorldSpec("home", "parallel", perturbation("home", 0)),
+          WorldSpec("supermarket", "parallel", perturbation("supermarket", 0))]
+    gates = json.loads(_core.gate_config_json())
+    wb, cb = WarpBackend(ws, device="cpu"), CpuBackend(ws)
+    for b in (wb, cb):
+        b.set_executor_config(gates)
+        b.stabilize()
+    cmd = _idle_commands(2)
+    cmd["mode"] = np.full((2, 2), 1, np.int32)     # both robots navigate their route 0
+    cmd["route"] = np.zeros((2, 2), np.int32)
+    out: dict[str, list] = {"warp": [], "cpu": []}
+    for t in range(40):
+        cmd["active"] = np.array([t < 4, True])
+        cmd["mode_elapsed_s"] = np.full((2, 2), t * wb.dt_s * wb.nsub)
+        out["warp"].append(wb.tick(cmd).copy())
+        out["cpu"].append(cb.tick(cmd).copy())
+    w, c = np.stack(out["warp"], 1), np.stack(out["cpu"], 1)      # (world, tick, nsub, field)
+    np.testing.assert_allclose(w, c, atol=1e-4)
+    for t in range(4, 40):                                          # frozen: every row is the last one
+        np.testing.assert_array_equal(w[0, t], np.broadcast_to(w[0, 3, -1], w[0, t].shape))
+    assert np.abs(w[1, -1, -1, 1:7] - w[1, 3, -1, 1:7]).max() > 0.01    # world 1 kept going
 
 
 def _size(scene: str):
@@ -388,7 +429,7 @@ def test_control_kernel_matches_numpy_controllers():
         el = np.full((n, 2), elapsed)
         cmd = np.zeros((n, WK.NCMD))
         cmd[:, 0:2], cmd[:, 2:4], cmd[:, 4:6], cmd[:, 6] = mode, route, el, 1.0
-        wp.launch(WK.control_tick, dim=n, inputs=[A(cmd)] + fixed + list(st.values()) + sync_st +
+        wp.launch(WK.control_tick, dim=(n, 2), inputs=[A(cmd)] + fixed + list(st.values()) + sync_st +
                   [mocap_seq, progress, ctrl], device=dev)
         for r, k in (("guider", 0), ("fetcher", 1)):
             before = tr[r].xy.copy()

@@ -17,11 +17,11 @@ One control tick (``tick``)::
 
     host: pack executor commands -> pinned (nworld, 8) float64; launch the tick graph; synchronize
     graph: H2D commands, control_tick (transport, gait, arm, sync capture)
-           nsub x [apply_substep (mocap | frozen hold), mjw.step, write_snapshot row k]
-           tick_end (object sync, frozen rows), advance_clock,
+           nsub x [substep_begin (snapshot row k-1 | mocap of k, frozen hold), mjw.step]
+           tick_finish (last snapshot row, object sync, frozen rows), advance_clock,
            D2H snapshot (nworld, nsub, NFIELD) float64 -> pinned numpy view -> executor
 
-Finished worlds (``active`` False) are held at their final state by ``apply_substep`` and skipped
+Finished worlds (``active`` False) are held at their final state by ``substep_begin`` and skipped
 by every controller/snapshot kernel; their rows repeat the last values (as on the CPU).
 Sequential worlds park the guider far outside the scene (its geoms never collide in mission
 models). Grasp keyframes are solved once after stabilization with C MuJoCo (as the CPU backend
@@ -198,8 +198,8 @@ class WarpBackend:
     def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
                  gait: str | None = None, device: str | None = None, use_graph: bool | None = None,
                  solver_iterations: int | None = None, jacobian: str | None = None,
-                 nconmax: int | None = None, njmax: int | None = None):
-        """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` override
+                 nconmax: int | None = None, njmax: int | None = None, box_box: str | None = None):
+        """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` / ``box_box`` override
         constants.WARP_* (benchmarks and profiles only: run records carry the constants)."""
         gait = gait or (controller.gait if controller else "scripted")
         if gait != "scripted":
@@ -264,6 +264,13 @@ class WarpBackend:
             self.solver_iterations = int(solver_iterations or C.WARP_SOLVER_ITERATIONS)
             self.m.opt.iterations = self.solver_iterations
             self.m.opt.warn_overflow = int(self.m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
+            # box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
+            # convex CCD path to the primitive box-box collider when NATIVECCD is disabled
+            self.box_box = box_box or C.WARP_BOX_BOX
+            if self.box_box not in ("primitive", "ccd"):
+                raise ConfigError(f"backend warp: box_box expected 'primitive' or 'ccd'; found {self.box_box!r}")
+            if self.box_box == "primitive":
+                self.m.opt.disableflags = int(self.m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
             self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
             self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
             self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
@@ -416,20 +423,21 @@ class WarpBackend:
         ``capture_launch`` and one synchronize."""
         wp, WK, d, n, ns = self.wp, self.WK, self.d, self.nworld, self.nsub
         wp.copy(self.cmd_dev, self.cmd_host)
-        wp.launch(WK.control_tick, dim=n, inputs=[
+        wp.launch(WK.control_tick, dim=(n, 2), inputs=[
             self.cmd_dev, self.par, self.wpts, self.cum, self.count, self.length, self.offset, self.stand_q,
             self.leg_phase, self.leg_act, self.arm_act, self.finger_act, self.arm_key, self.snap_dev, ns,
             self.t_route, self.t_s, self.t_xy, self.t_yaw, self.travelled, self.phase, self.was_sync,
             self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
             self.mocap_seq, self.progress, d.ctrl])
+        snap_in = [d.sensordata, self.sadr, self.progress, self.clock, self.par]
         for k in range(ns):
-            wp.launch(WK.apply_substep, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
-                                                       self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat])
+            wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
+                                                       self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
+                                                       *snap_in, self.snap_dev])
             self.mjw.step(self.m, d)
-            wp.launch(WK.write_snapshot, dim=n, inputs=[self.cmd_dev, d.sensordata, self.sadr, self.progress,
-                                                        self.clock, self.par, k, self.snap_dev])
-        wp.launch(WK.tick_end, dim=n, inputs=[self.cmd_dev, self.t_yaw, self.sync_rel, self.sync_q,
-                                              self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel, self.snap_dev])
+        wp.launch(WK.tick_finish, dim=n, inputs=[self.cmd_dev, *snap_in, self.t_yaw, self.sync_rel, self.sync_q,
+                                                 self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel,
+                                                 self.snap_dev])
         wp.launch(WK.advance_clock, dim=1, inputs=[self.clock, self.par, ns])
         wp.copy(self.snap_host, self.snap_dev)
         wp.copy(self.overflow_host, d.overflow)

@@ -41,7 +41,13 @@ WARP_JACOBIAN = os.environ.get("GUIDEFETCH_WARP_JACOBIAN", "auto")
 # an error naming it (WarpBackend checks d.overflow every tick); nothing is silently truncated.
 WARP_NCONMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NCONMAX", "64"))
 WARP_NJMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NJMAX", "256"))
-# (the four GUIDEFETCH_WARP_* variables exist for benchmarks/profile_warp.py; run records carry
+# Box-box contacts on the warp backend: "primitive" is mujoco_warp's port of C MuJoCo's box-box
+# collider (mjc_BoxBox, what the CPU backend uses; mujoco_warp selects it when NATIVECCD is
+# disabled); "ccd" is mujoco_warp's default, its general convex (GJK/EPA) path, several kernel
+# launches per substep. Cylinder-box and mesh-box pairs are convex on both backends either way,
+# so the separation sensor (object_base_probe, a mesh, against the support) keeps its distance.
+WARP_BOX_BOX = os.environ.get("GUIDEFETCH_WARP_BOX_BOX", "primitive")
+# (the GUIDEFETCH_WARP_* variables exist for benchmarks/profile_warp.py; run records carry
 # the values in effect, as every constant here)
 
 # --- collision bits (contype / conaffinity) ------------------------------------------------------

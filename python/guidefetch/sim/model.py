@@ -10,7 +10,7 @@ Sensors (``snapshot_sensor_layout``), in this order: object_pos (3), object_quat
 grasp_ref_pos (3), pad_left_contact (1), pad_right_contact (1), separation (1),
 guider_root_pos (3), fetcher_root_pos (3). ``pad_*_contact`` is MuJoCo's contact sensor with
 ``data="found"``: the NUMBER of pad-object contacts (> 0 means touching). ``separation`` is the
-signed distance between ``object_base`` and ``pickup_support`` (cut off at ``SEPARATION_CUTOFF_M``).
+signed distance between ``object_base`` (through its mesh twin ``object_base_probe``) and ``pickup_support`` (cut off at ``SEPARATION_CUTOFF_M``).
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from guidefetch.sim import constants as C
-from guidefetch.sim.objects import object_xml
+from guidefetch.sim.objects import object_assets_xml, object_xml
 from guidefetch.sim.registry import scene_geometry
 from guidefetch.sim.robots import fetcher_xml, guider_xml, stand_height_m
 
@@ -45,6 +45,7 @@ def _header(name: str, extent: float) -> str:
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.96 0.95 0.92" rgb2="0.90 0.89 0.86" width="256" height="256"/>
     <material name="floor" texture="grid" texrepeat="1 1" texuniform="true"/>
+    {object_assets_xml()}
   </asset>"""
 
 
@@ -81,7 +82,7 @@ def _sensor_xml(include_guider: bool) -> str:
     <framepos name="grasp_ref_pos" objtype="site" objname="object_grasp_ref"/>
     <contact name="pad_left_contact" geom1="fetcher_pad_left" body2="handled_cup" data="found"/>
     <contact name="pad_right_contact" geom1="fetcher_pad_right" body2="handled_cup" data="found"/>
-    <distance name="separation" geom1="object_base" geom2="pickup_support" cutoff="{SEPARATION_CUTOFF_M}"/>"""
+    <distance name="separation" geom1="object_base_probe" geom2="pickup_support" cutoff="{SEPARATION_CUTOFF_M}"/>"""
     if include_guider:
         s += '\n    <framepos name="guider_root_pos" objtype="xbody" objname="guider_root"/>'
     s += '\n    <framepos name="fetcher_root_pos" objtype="xbody" objname="fetcher_root"/>\n  </sensor>'

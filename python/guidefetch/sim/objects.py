@@ -6,7 +6,12 @@ z up, the handle along +x. Geoms:
 - ``object_base``: thin box under the cup that rests on the support/floor (box-box contact gives a
   stable multi-point support and an exact signed distance to ``pickup_support``);
 - ``object_body`` (cylinder) and ``object_handle_{bar,top,bottom}`` (boxes): touched by the gripper
-  only (the support sees the base alone).
+  only (the support sees the base alone);
+- ``object_base_probe``: the same box as ``object_base``, as a convex mesh that never collides
+  (contype = conaffinity = 0). The ``separation`` distance sensor measures it against the support.
+  A mesh pair always goes through the convex distance path, on C MuJoCo and on mujoco_warp. That
+  leaves the warp backend free to collide box pairs with the primitive box-box collider, which
+  computes no distance beyond contact (docs/GPU.md).
 
 Site ``object_grasp_ref``: the registered grasp-reference frame at the centre of the handle bar,
 oriented like the desired end-effector frame at grasp (x toward the cup axis, z up).
@@ -33,6 +38,16 @@ def inertia_kgm2(mass_kg: float) -> tuple[float, float, float]:
     return (ixx, ixx, mass_kg * r * r)
 
 
+BASE_HALF_M = (0.021, 0.021, 0.0015)
+
+
+def object_assets_xml() -> str:
+    """``<asset>`` entries the cup needs: the probe mesh, the 8 corners of the base box."""
+    hx, hy, hz = BASE_HALF_M
+    verts = " ".join(f"{sx * hx:g} {sy * hy:g} {sz * hz:g}" for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1))
+    return f'<mesh name="object_base_probe_mesh" vertex="{verts}"/>'
+
+
 def object_xml(pos=(0.0, 0.0, 0.0), yaw: float = 0.0) -> str:
     r, h = C.CUP_RADIUS_M, C.CUP_HEIGHT_M
     bx, by, bz = C.HANDLE_BAR_HALF_M
@@ -43,12 +58,14 @@ def object_xml(pos=(0.0, 0.0, 0.0), yaw: float = 0.0) -> str:
     grasp = (f'contype="{C.BIT_OBJECT_GRASP}" conaffinity="{C.BIT_GRIPPER}" condim="{C.OBJECT_CONDIM}" '
              f'friction="{fr}"')
     ixx, iyy, izz = inertia_kgm2(NOMINAL_MASS_KG)
+    hx, hy, hz = BASE_HALF_M
     qw, qz = np.cos(yaw / 2), np.sin(yaw / 2)
     return f"""
     <body name="handled_cup" pos="{pos[0]:.6g} {pos[1]:.6g} {pos[2]:.6g}" quat="{qw:.8g} 0 0 {qz:.8g}">
       <freejoint name="handled_cup_joint"/>
       <inertial pos="0.004 0 {h * 0.45:.5g}" mass="{NOMINAL_MASS_KG:.6g}" diaginertia="{ixx:.6g} {iyy:.6g} {izz:.6g}"/>
-      <geom name="object_base" type="box" size="0.021 0.021 0.0015" pos="0 0 0.0015" contype="{C.BIT_OBJECT}" conaffinity="{C.BIT_STATIC}" condim="{C.OBJECT_CONDIM}" friction="{fr}" rgba="0.9 0.9 0.9 1"/>
+      <geom name="object_base" type="box" size="{hx:g} {hy:g} {hz:g}" pos="0 0 {hz:g}" contype="{C.BIT_OBJECT}" conaffinity="{C.BIT_STATIC}" condim="{C.OBJECT_CONDIM}" friction="{fr}" rgba="0.9 0.9 0.9 1"/>
+      <geom name="object_base_probe" type="mesh" mesh="object_base_probe_mesh" pos="0 0 {hz:g}" contype="0" conaffinity="0" group="5" rgba="0 0 0 0"/>
       <geom name="object_body" type="cylinder" size="{r} {h / 2}" pos="0 0 {h / 2}" {grasp} rgba="0.95 0.95 0.92 1"/>
       <geom name="object_handle_bar" type="box" size="{bx} {by} {bz}" pos="{gx:.6g} 0 {gz}" {grasp} rgba="0.8 0.2 0.2 1"/>
       <geom name="object_handle_top" type="box" size="{stub_len:.6g} {by} 0.003" pos="{stub_cx:.6g} 0 {gz + bz - 0.003:.6g}" {grasp} rgba="0.8 0.2 0.2 1"/>

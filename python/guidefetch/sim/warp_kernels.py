@@ -13,8 +13,12 @@ Mirrored functions (keep in step with their CPU counterparts):
                              robots, ``ScriptedGait.targets``, ``CpuBackend._arm_targets`` (smoothstep
                              stage/lift, linear two-part approach, finger law, fault flags),
                              and the first half of ``CpuBackend._sync`` (capture of the carried pose)
-- :func:`tick_end`           the second half of ``CpuBackend._sync`` (object imposed on the end
+- :func:`_tick_end`          the second half of ``CpuBackend._sync`` (object imposed on the end
                              effector, velocity zeroed) and the frozen-row repeat of inactive worlds
+
+Launches per tick: ``control_tick``; per substep ``k`` ``substep_begin`` (snapshot row ``k - 1``,
+root poses of ``k``) and the physics step; ``tick_finish`` (last row, object sync, frozen rows);
+``advance_clock``. Every kernel is one thread per world.
 """
 from __future__ import annotations
 
@@ -136,23 +140,26 @@ def control_tick(
     progress: wp.array3d[wp.float64],         # (nworld, nsub, 2)
     ctrl: wp.array2d[wp.float32],
 ):
-    w = wp.tid()
+    # one thread per (world, robot): rb 0 the guider, rb 1 the fetcher (and its arm and the sync)
+    w, rb = wp.tid()  # type: ignore[misc]  # warp's stubs type tid() as int; a 2-d launch gives a pair
     active = cmd[w, CMD_ACTIVE] > wp.float64(0.5)
     if not active:
-        if was_active[w] != 0:      # freeze the state reached at the end of the last active tick
+        if rb == 0 and was_active[w] != 0:  # freeze the state reached at the end of the last active tick
             for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
                 frozen_qpos[w, j] = qpos[w, j]
             was_active[w] = 0
         return
-    was_active[w] = 1
+    if rb == 0:
+        was_active[w] = 1
     dt = par[P_DT]
     blend = par[P_BLEND]
     rate = par[P_YAWRATE]
     tol = par[P_TURNTOL]
 
     # --- object sync capture (CpuBackend._sync, "new" branch): previous tick's last row, yaw_prev
+    # (the fetcher's thread, before it moves the fetcher's yaw below)
     sync = cmd[w, CMD_SYNC] > wp.float64(0.5)
-    if sync and was_sync[w] == 0:
+    if rb == 1 and sync and was_sync[w] == 0:
         last = nsub - 1
         yp = t_yaw[w, 1]
         rx = snap[w, last, F_OBJ + 0] - snap[w, last, F_EE + 0]
@@ -167,78 +174,80 @@ def control_tick(
         q = quat_mul64(yaw_quat64(-yp), oq)
         for j in range(4):
             sync_q[w, j] = q[j]
-    if sync:
-        was_sync[w] = 1
-    else:
-        was_sync[w] = 0
+    if rb == 1:
+        if sync:
+            was_sync[w] = 1
+        else:
+            was_sync[w] = 0
 
-    # --- route transport + gait, both robots (RouteTransport.advance, ScriptedGait.targets)
-    for rb in range(2):
-        mode = int(cmd[w, CMD_MODE0 + rb])
-        route = int(cmd[w, CMD_ROUTE0 + rb])
-        speed = par[P_SPEED0 + rb]
-        root_z = par[P_ROOTZ0 + rb]
-        moving = (mode == M_NAVIGATE or mode == M_MOVE or mode == M_CARRY) and route >= 0
-        if moving and route != t_route[w, rb]:
-            t_s[w, rb] = wp.float64(0.0)
+    # --- route transport + gait of this thread's robot (RouteTransport.advance, ScriptedGait.targets)
+    mode = int(cmd[w, CMD_MODE0 + rb])
+    route = int(cmd[w, CMD_ROUTE0 + rb])
+    speed = par[P_SPEED0 + rb]
+    root_z = par[P_ROOTZ0 + rb]
+    moving = (mode == M_NAVIGATE or mode == M_MOVE or mode == M_CARRY) and route >= 0
+    if moving and route != t_route[w, rb]:
+        t_s[w, rb] = wp.float64(0.0)
+    if moving:
+        t_route[w, rb] = route
+    x0 = t_xy[w, rb, 0]
+    y0 = t_xy[w, rb, 1]
+    x = x0
+    y = y0
+    cur = t_yaw[w, rb]
+    s = t_s[w, rb]
+    r = t_route[w, rb]
+    L = wp.float64(1.0)
+    if moving:
+        L = length[w, r]
+    for k in range(nsub):
+        prog = wp.float64(1.0)
         if moving:
-            t_route[w, rb] = route
-        x0 = t_xy[w, rb, 0]
-        y0 = t_xy[w, rb, 1]
-        x = x0
-        y = y0
-        cur = t_yaw[w, rb]
-        s = t_s[w, rb]
-        r = t_route[w, rb]
-        L = wp.float64(1.0)
-        if moving:
-            L = length[w, r]
-        for k in range(nsub):
-            prog = wp.float64(1.0)
-            if moving:
-                hd = route_sample(wpts, cum, count, length, w, r, s, blend)
-                err = wrap_angle(hd[2] - cur)
-                turning = wp.abs(err) > tol
-                cur = cur + wp.clamp(err, -rate * dt, rate * dt)
-                if not turning:
-                    s = wp.min(s + speed * dt, L)
-                ps = route_sample(wpts, cum, count, length, w, r, s, blend)
-                if not turning:
-                    cur = ps[2]
-                x = ps[0] + offset[w, rb, 0]
-                y = ps[1] + offset[w, rb, 1]
-                prog = s / wp.max(L, wp.float64(1e-12))
-            progress[w, k, rb] = prog
-            base = rb * 7
-            mocap_seq[w, k, base + 0] = x
-            mocap_seq[w, k, base + 1] = y
-            mocap_seq[w, k, base + 2] = root_z
-            q = yaw_quat64(cur)
-            for j in range(4):
-                mocap_seq[w, k, base + 3 + j] = q[j]
-        if moving:
-            t_s[w, rb] = s
-        t_xy[w, rb, 0] = x
-        t_xy[w, rb, 1] = y
-        t_yaw[w, rb] = cur
-        step = wp.sqrt((x - x0) * (x - x0) + (y - y0) * (y - y0))
-        travelled[w, rb] = travelled[w, rb] + step
-        # gait: phase advances with distance; trot only while the root moved this tick
-        two_pi = wp.float64(2.0 * math.pi)
-        ph0 = wp.mod(phase[w, rb] + two_pi * step / par[P_STRIDE], two_pi)
-        if ph0 < wp.float64(0.0):
-            ph0 = ph0 + two_pi
-        phase[w, rb] = ph0
-        mv = wp.float64(0.0)
-        if step > wp.float64(0.0):
-            mv = wp.float64(1.0)
-        for leg in range(4):
-            ph = ph0 + leg_phase[leg]
-            sn = wp.sin(ph)
-            ctrl[w, leg_act[rb, leg * 3 + 0]] = wp.float32(stand_q[rb, 0])
-            ctrl[w, leg_act[rb, leg * 3 + 1]] = wp.float32(stand_q[rb, 1] + mv * par[P_THIGH_AMP] * sn)
-            ctrl[w, leg_act[rb, leg * 3 + 2]] = wp.float32(stand_q[rb, 2] - mv * par[P_CALF_AMP] * wp.max(sn, wp.float64(0.0)))
+            hd = route_sample(wpts, cum, count, length, w, r, s, blend)
+            err = wrap_angle(hd[2] - cur)
+            turning = wp.abs(err) > tol
+            cur = cur + wp.clamp(err, -rate * dt, rate * dt)
+            if not turning:
+                s = wp.min(s + speed * dt, L)
+            ps = route_sample(wpts, cum, count, length, w, r, s, blend)
+            if not turning:
+                cur = ps[2]
+            x = ps[0] + offset[w, rb, 0]
+            y = ps[1] + offset[w, rb, 1]
+            prog = s / wp.max(L, wp.float64(1e-12))
+        progress[w, k, rb] = prog
+        base = rb * 7
+        mocap_seq[w, k, base + 0] = x
+        mocap_seq[w, k, base + 1] = y
+        mocap_seq[w, k, base + 2] = root_z
+        q = yaw_quat64(cur)
+        for j in range(4):
+            mocap_seq[w, k, base + 3 + j] = q[j]
+    if moving:
+        t_s[w, rb] = s
+    t_xy[w, rb, 0] = x
+    t_xy[w, rb, 1] = y
+    t_yaw[w, rb] = cur
+    step = wp.sqrt((x - x0) * (x - x0) + (y - y0) * (y - y0))
+    travelled[w, rb] = travelled[w, rb] + step
+    # gait: phase advances with distance; trot only while the root moved this tick
+    two_pi = wp.float64(2.0 * math.pi)
+    ph0 = wp.mod(phase[w, rb] + two_pi * step / par[P_STRIDE], two_pi)
+    if ph0 < wp.float64(0.0):
+        ph0 = ph0 + two_pi
+    phase[w, rb] = ph0
+    mv = wp.float64(0.0)
+    if step > wp.float64(0.0):
+        mv = wp.float64(1.0)
+    for leg in range(4):
+        ph = ph0 + leg_phase[leg]
+        sn = wp.sin(ph)
+        ctrl[w, leg_act[rb, leg * 3 + 0]] = wp.float32(stand_q[rb, 0])
+        ctrl[w, leg_act[rb, leg * 3 + 1]] = wp.float32(stand_q[rb, 1] + mv * par[P_THIGH_AMP] * sn)
+        ctrl[w, leg_act[rb, leg * 3 + 2]] = wp.float32(stand_q[rb, 2] - mv * par[P_CALF_AMP] * wp.max(sn, wp.float64(0.0)))
 
+    if rb == 0:
+        return
     # --- arm keyframes and finger law (CpuBackend._arm_targets)
     fm = int(cmd[w, CMD_MODE1])
     el = cmd[w, CMD_EL1]
@@ -284,13 +293,12 @@ def control_tick(
     ctrl[w, finger_act[1]] = wp.float32(g)
 
 
-@wp.kernel
-def apply_substep(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
-                  mocap_id: wp.array[wp.int32], k: int, frozen_qpos: wp.array2d[wp.float32],
-                  qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-                  mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat]):
+@wp.func
+def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
+                 mocap_id: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
+                 qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
+                 mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat]):
     """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest."""
-    w = wp.tid()
     if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
         for rb in range(2):
             b = rb * 7
@@ -306,13 +314,11 @@ def apply_substep(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64]
             qvel[w, j] = wp.float32(0.0)
 
 
-@wp.kernel
-def write_snapshot(cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32],
-                   sadr: wp.array[wp.int32], progress: wp.array3d[wp.float64],
-                   clock: wp.array[wp.float64], par: wp.array[wp.float64], k: int,
-                   snap: wp.array3d[wp.float64]):
+@wp.func
+def _snapshot_row(w: int, k: int, cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32],
+                  sadr: wp.array[wp.int32], progress: wp.array3d[wp.float64],
+                  clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
     """Row ``k`` of the tick's snapshot from the sensors of substep ``k`` (CpuBackend.tick)."""
-    w = wp.tid()
     if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
         return
     snap[w, k, F_TIME] = clock[0] + par[P_DT] * wp.float64(k + 1)
@@ -339,15 +345,14 @@ def write_snapshot(cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32],
     snap[w, k, F_SEP] = wp.float64(sens[w, sadr[S_SEP]])
 
 
-@wp.kernel
-def tick_end(cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64],
-             sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
-             obj_qadr: int, obj_dadr: int, nsub: int,
-             qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-             snap: wp.array3d[wp.float64]):
+@wp.func
+def _tick_end(w: int, cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64],
+              sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
+              obj_qadr: int, obj_dadr: int, nsub: int,
+              qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
+              snap: wp.array3d[wp.float64]):
     """Object synchronized to the end effector after the last substep (CpuBackend._sync); frozen
     worlds repeat their last row in every substep row."""
-    w = wp.tid()
     last = nsub - 1
     if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
         for k in range(last):
@@ -369,6 +374,34 @@ def tick_end(cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64],
         qpos[w, obj_qadr + 3 + j] = wp.float32(q[j])
     for j in range(6):
         qvel[w, obj_dadr + j] = wp.float32(0.0)
+
+
+@wp.kernel
+def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
+                  mocap_id: wp.array[wp.int32], k: int, frozen_qpos: wp.array2d[wp.float32],
+                  qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
+                  mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat],
+                  sens: wp.array2d[wp.float32], sadr: wp.array[wp.int32], progress: wp.array3d[wp.float64],
+                  clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
+    """Between two physics steps, one launch: snapshot row ``k - 1`` from the sensors of the step
+    just taken (none for ``k = 0``), then substep ``k``'s root poses."""
+    w = wp.tid()
+    if k > 0:
+        _snapshot_row(w, k - 1, cmd, sens, sadr, progress, clock, par, snap)
+    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat)
+
+
+@wp.kernel
+def tick_finish(cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32], sadr: wp.array[wp.int32],
+                progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
+                t_yaw: wp.array2d[wp.float64], sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
+                obj_qadr: int, obj_dadr: int, nsub: int,
+                qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32], snap: wp.array3d[wp.float64]):
+    """After the last physics step, one launch: its snapshot row, then the tick's end (object
+    sync, frozen rows)."""
+    w = wp.tid()
+    _snapshot_row(w, nsub - 1, cmd, sens, sadr, progress, clock, par, snap)
+    _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap)
 
 
 @wp.kernel
