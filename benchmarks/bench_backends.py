@@ -55,6 +55,9 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
         d0 = mujoco.MjData(mjm)
         reset_mission_data(mjm, d0, s, "parallel", None)
         m = mjw.put_model(mjm)
+        m.opt.iterations = C.WARP_SOLVER_ITERATIONS          # the warp backend's solver settings
+        if C.WARP_BOX_BOX == "primitive":
+            m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
         d = mjw.put_data(mjm, d0, nworld=n_per_scene, nconmax=C.NCONMAX_PER_WORLD, njmax=C.NJMAX_PER_WORLD)
         for _ in range(nsub):
             mjw.step(m, d)
