@@ -7,8 +7,9 @@ step):
 3. the 360-episode reproduction through ``guidefetch reproduce`` code (run_batch, records written)
 4. warp physics-only at 1024 and 4096 worlds (full loops with ``--full``)
 5. the scene-batching alternative: three per-scene models (120 worlds each) stepped in the same loop
+7. CPU fallback (C MuJoCo, all cores) on the same 360 episodes (before 6: acceptance 2 wants it
+   from the same run as the warp numbers)
 6. cross-backend report: one scene x 30 seeds x 2 schedules on cpu and warp
-7. CPU fallback (C MuJoCo, all cores) on the same 360 episodes
 
     python benchmarks/bench_backends.py --out DIR [--steps 1,2,3,...] [--full 360,1024]
 """
@@ -152,6 +153,12 @@ def main() -> int:
             step(f"warp_{n}", one)
     if 5 in steps:
         step("per_scene_layout_360", lambda: per_scene_physics(120))
+    if 7 in steps:
+        def cpu360():
+            r = bench_one("cpu", 360, threads=args.threads)
+            print(format_row(r), flush=True)
+            return r
+        step("cpu_360", cpu360)
     if 6 in steps:
         def xb():
             import cross_backend
@@ -163,12 +170,6 @@ def main() -> int:
             rep["rc"] = rc
             return rep
         step("cross_backend", xb)
-    if 7 in steps:
-        def cpu360():
-            r = bench_one("cpu", 360, threads=args.threads)
-            print(format_row(r), flush=True)
-            return r
-        step("cpu_360", cpu360)
     res["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     save()
     return 0
