@@ -132,6 +132,8 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         a = time.perf_counter()
         snap = be.tick(commands)
         b = time.perf_counter()
+        if ticks == 0:
+            out["first_tick_s"] = b - a          # includes the tick graph's eager run and capture
         commands = ex.step(snap)
         t_ex += time.perf_counter() - b
         t_be += b - a
@@ -145,6 +147,8 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
             mission_lat.append(be.physics_step_latency_s(10) if backend == "warp" else _cpu_physics_latency(be, 10))
             t_sample += time.perf_counter() - c
     loop_s = time.perf_counter() - t2 - t_sample
+    # the first tick's graph capture (and any compile it needed) happened inside the loop
+    out["compile_s_after_loop"] = getattr(be, "compile_s", None)
     results = [json.loads(r) for r in ex.results_json()]
     e2e_s = time.perf_counter() - t0 - t_sample
     dt = be.dt_s

@@ -475,6 +475,12 @@ class WarpBackend:
         physics-only benchmarks, which never run the arm)."""
         wp = self.wp
         n_ticks = max(1, int(round(self.cfg.stabilization_s / (self.dt_s * self.nsub))))
+        if self._graph_tick is None:
+            # compile/load the controller and snapshot kernels now, so that a cold kernel cache
+            # costs setup time (compile_s) and not the mission's first tick
+            t0 = time.perf_counter()
+            wp.load_module(self.WK, device=self.device)
+            self.compile_s = (self.compile_s or 0.0) + time.perf_counter() - t0
         for _ in range(n_ticks):
             self._run("phys")      # the first call runs eagerly (compiles) and captures; capture does not step
         wp.synchronize_device(self.device)
