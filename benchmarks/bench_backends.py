@@ -45,6 +45,7 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
     import mujoco_warp as mjw
 
     from guidefetch.sim import constants as C
+    from guidefetch.sim.backend_warp import _JACOBIAN
     from guidefetch.sim.model import build_mission_model
     from guidefetch.sim.world import reset_mission_data
 
@@ -53,13 +54,16 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
     keep = []
     for s in ("home", "supermarket", "hospital"):
         mjm = build_mission_model(s)
+        mjm.opt.jacobian = _JACOBIAN[C.WARP_JACOBIAN]
         d0 = mujoco.MjData(mjm)
         reset_mission_data(mjm, d0, s, "parallel", None)
         m = mjw.put_model(mjm)
-        m.opt.iterations = C.WARP_SOLVER_ITERATIONS          # the warp backend's solver settings
+        # the warp backend's solver, collider and buffer settings (like for like)
+        m.opt.iterations = C.WARP_SOLVER_ITERATIONS
+        m.opt.warn_overflow = int(m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
         if C.WARP_BOX_BOX == "primitive":
             m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
-        d = mjw.put_data(mjm, d0, nworld=n_per_scene, nconmax=C.NCONMAX_PER_WORLD, njmax=C.NJMAX_PER_WORLD)
+        d = mjw.put_data(mjm, d0, nworld=n_per_scene, nconmax=C.WARP_NCONMAX_PER_WORLD, njmax=C.WARP_NJMAX_PER_WORLD)
         for _ in range(nsub):
             mjw.step(m, d)
         wp.synchronize_device()

@@ -306,37 +306,47 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
 
 
 @pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
-def test_finished_world_is_frozen_like_the_cpu_backend():
-    """Two worlds walk their routes; after a few ticks world 0 finishes (``active`` False). On
-    warp's CPU device its snapshot rows must repeat its last row and its state stay put, while
-    world 1 goes on, every row equal to the CPU backend's (the fused substep/snapshot kernels)."""
+def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
+    """Two worlds navigate (guider) and carry (fetcher) with the object synchronized to the end
+    effector from tick 3 / 5 (the sync capture in ``control_tick``'s fetcher thread, the imposed
+    pose in ``tick_finish``); world 1 finishes at tick 20. On warp's CPU device every snapshot row
+    must equal the CPU backend's (the fused substep/snapshot kernels), the carried object must
+    move, and the finished world's rows and state must stay put. (Warp's CPU device runs the
+    threads one after another, so a race between a world's two ``control_tick`` threads can only
+    show on a GPU: ``test_gpu_ticks_match_cpu_backend``.)"""
     from guidefetch import _core
+    from guidefetch.sim import controllers as K
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_cpu import CpuBackend
     from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
 
     ws = [WorldSpec("home", "parallel", perturbation("home", 0)),
-          WorldSpec("supermarket", "parallel", perturbation("supermarket", 0))]
+          WorldSpec("hospital", "parallel", perturbation("hospital", 1))]
     gates = json.loads(_core.gate_config_json())
     wb, cb = WarpBackend(ws, device="cpu"), CpuBackend(ws)
     for b in (wb, cb):
         b.set_executor_config(gates)
         b.stabilize()
-    cmd = _idle_commands(2)
-    cmd["mode"] = np.full((2, 2), 1, np.int32)     # both robots navigate their route 0
-    cmd["route"] = np.zeros((2, 2), np.int32)
     out: dict[str, list] = {"warp": [], "cpu": []}
-    for t in range(40):
-        cmd["active"] = np.array([t < 4, True])
-        cmd["mode_elapsed_s"] = np.full((2, 2), t * wb.dt_s * wb.nsub)
+    qpos = []
+    for t in range(30):
+        cmd = {"mode": np.tile(np.array([[K.NAVIGATE, K.CARRY]], np.int32), (2, 1)),
+               "route": np.zeros((2, 2), np.int32), "mode_elapsed_s": np.full((2, 2), t * wb.dt_s * wb.nsub),
+               "active": np.array([True, t < 20]), "sync_object": np.array([t >= 3, t >= 5])}
         out["warp"].append(wb.tick(cmd).copy())
         out["cpu"].append(cb.tick(cmd).copy())
+        qpos.append(wb.d.qpos.numpy()[1].copy())
     w, c = np.stack(out["warp"], 1), np.stack(out["cpu"], 1)      # (world, tick, nsub, field)
     np.testing.assert_allclose(w, c, atol=1e-4)
-    for t in range(4, 40):                                          # frozen: every row is the last one
-        np.testing.assert_array_equal(w[0, t], np.broadcast_to(w[0, 3, -1], w[0, t].shape))
-    assert np.abs(w[1, -1, -1, 1:7] - w[1, 3, -1, 1:7]).max() > 0.01    # world 1 kept going
+    F = cb.fields
+    moved = np.hypot(*(w[0, -1, -1, F[k]] - w[0, 3, -1, F[k]] for k in ("object_x", "object_y")))
+    assert moved > 0.05, f"the synchronized object moved only {moved} m with the fetcher"
+    for t in range(20, 30):                                         # finished: every row is the last one
+        np.testing.assert_array_equal(w[1, t], np.broadcast_to(w[1, 19, -1], w[1, t].shape))
+    # held every substep at the frozen state (each step then moves it by one substep, no more)
+    q = np.array(qpos[20:])
+    assert np.abs(q - q[0]).max() < 1e-6, "the finished world's state drifted"
 
 
 def _size(scene: str):

@@ -1,5 +1,6 @@
 """Warp kernels of the ``warp`` backend: the CPU controllers (``sim/controllers.py``,
-``sim/backend_cpu.py``) transcribed one-to-one, one thread per world, plus snapshot assembly.
+``sim/backend_cpu.py``) transcribed one-to-one, plus snapshot assembly: one thread per world,
+except ``control_tick``, which has one per (world, robot).
 
 Imported only by :mod:`guidefetch.sim.backend_warp` after warp is known to be importable.
 Controller state is float64 (as on the CPU: route arc length accumulates ~60 000 increments of
@@ -18,7 +19,7 @@ Mirrored functions (keep in step with their CPU counterparts):
 
 Launches per tick: ``control_tick``; per substep ``k`` ``substep_begin`` (snapshot row ``k - 1``,
 root poses of ``k``) and the physics step; ``tick_finish`` (last row, object sync, frozen rows);
-``advance_clock``. Every kernel is one thread per world.
+``advance_clock``.
 """
 from __future__ import annotations
 
