@@ -45,7 +45,7 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
     import mujoco_warp as mjw
 
     from guidefetch.sim import constants as C
-    from guidefetch.sim.backend_warp import _JACOBIAN
+    from guidefetch.sim.backend_warp import _JACOBIAN, set_device_options
     from guidefetch.sim.model import build_mission_model
     from guidefetch.sim.world import reset_mission_data
 
@@ -59,10 +59,7 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
         reset_mission_data(mjm, d0, s, "parallel", None)
         m = mjw.put_model(mjm)
         # the warp backend's solver, collider and buffer settings (like for like)
-        m.opt.iterations = C.WARP_SOLVER_ITERATIONS
-        m.opt.warn_overflow = int(m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
-        if C.WARP_BOX_BOX == "primitive":
-            m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+        set_device_options(m, mjw, C.WARP_SOLVER_ITERATIONS, C.WARP_BOX_BOX)
         d = mjw.put_data(mjm, d0, nworld=n_per_scene, nconmax=C.WARP_NCONMAX_PER_WORLD, njmax=C.WARP_NJMAX_PER_WORLD)
         for _ in range(nsub):
             mjw.step(m, d)

@@ -29,13 +29,16 @@ import mujoco
 import numpy as np
 
 
-def parse_variant(v: str) -> tuple[dict, dict]:
-    """``base`` or ``;``-joined ``iter=N`` / ``jac=dense`` (constructor) and ``tol=x`` / ``lstol=x``
-    (m.opt arrays) overrides."""
+def parse_variant(v: str) -> tuple[dict, dict, dict]:
+    """``base`` or ``;``-joined overrides: ``iter=N`` / ``jac=dense`` / ``boxbox=ccd`` / ``ncon=N`` /
+    ``njmax=N`` (constructor), ``tol=x`` / ``lstol=x`` (m.opt arrays), and the diagnostics
+    ``nocollide=GEOM`` / ``ccdit=N`` / ``multiccd=off`` (applied by :func:`profile`). Returns
+    (constructor keywords, m.opt values, diagnostics)."""
     kw: dict[str, int | str] = {}
     opt: dict[str, float] = {}
+    diag: dict[str, str] = {}
     if v == "base":
-        return kw, opt
+        return kw, opt, diag
     for kv in v.split(";"):
         k, x = kv.split("=")
         if k == "iter":
@@ -47,10 +50,10 @@ def parse_variant(v: str) -> tuple[dict, dict]:
         elif k in ("ncon", "njmax"):
             kw[{"ncon": "nconmax", "njmax": "njmax"}[k]] = int(x)
         elif k in ("ccdit", "multiccd", "nocollide"):
-            kw["_diag_" + k] = x                 # diagnostic only (not a backend setting): see profile()
+            diag[k] = x                          # diagnostic only (not a backend setting): see profile()
         else:
             opt[{"tol": "tolerance", "lstol": "ls_tolerance"}[k]] = float(x)
-    return kw, opt
+    return kw, opt, diag
 
 
 def kernel_breakdown(be, commands) -> dict:
@@ -87,8 +90,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     gates = json.loads(_core.gate_config_json())
     t0 = time.perf_counter()
     worlds = [WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps]
-    kw, opt = parse_variant(variant)
-    diag = {k[6:]: kw.pop(k) for k in list(kw) if k.startswith("_diag_")}
+    kw, opt, diag = parse_variant(variant)
     if "nocollide" in diag:
         # diagnostic: take one geom out of collision in the device model, to price its pairs
         import guidefetch.sim.backend_warp as BW
@@ -111,7 +113,8 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
         be.m.opt.disableflags = int(be.m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_MULTICCD)
     for k, x in opt.items():
         getattr(be.m.opt, k).fill_(x)
-    ov = {**kw, **opt, **{"diag_" + k: x for k, x in diag.items()}, "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
+    ov = {**kw, **opt, **{"diag_" + k: x for k, x in diag.items()},
+          "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
           "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box}
     be.set_executor_config(gates)
     ids = [registry_ids(e.scene) for e in eps]

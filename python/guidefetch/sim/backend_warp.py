@@ -134,6 +134,20 @@ def shared_mission_model(scenes, jacobian: str = "auto") -> tuple[mujoco.MjModel
     return ref, {s: stripped[s] for s in sorted(set(scenes))}
 
 
+def set_device_options(m, mjw, iterations: int, box_box: str) -> None:
+    """The warp backend's solver and collider settings on a mujoco_warp ``Model``:
+    - the float32 Newton iteration cap (constants.WARP_SOLVER_ITERATIONS says why); hits are
+      counted per world in d.overflow (``solver_cap_hits``), not printed from the kernel;
+    - the box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
+      convex CCD path to the primitive box-box collider when NATIVECCD is disabled."""
+    if box_box not in ("primitive", "ccd"):
+        raise ConfigError(f"backend warp: box_box expected 'primitive' or 'ccd'; found {box_box!r}")
+    m.opt.iterations = iterations
+    m.opt.warn_overflow = int(m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
+    if box_box == "primitive":
+        m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+
+
 def world_model_fields(shared: mujoco.MjModel, scene_model: mujoco.MjModel, w: WorldSpec,
                        mass_scale: float = 1.0) -> dict[str, np.ndarray]:
     """The BATCHED_FIELDS of one world: its scene's stripped model with the perturbation applied
@@ -259,18 +273,9 @@ class WarpBackend:
             self.m = mjw.put_model(mjm, batch_sizes={f: n for f in BATCHED_FIELDS})
             for f in BATCHED_FIELDS:
                 getattr(self.m, f).assign(self.model_fields[f].astype(np.float32))
-            # float32 Newton iteration cap (constants.WARP_SOLVER_ITERATIONS says why); hits are
-            # counted per world in d.overflow (solver_cap_hits), not printed from the kernel
             self.solver_iterations = int(solver_iterations or C.WARP_SOLVER_ITERATIONS)
-            self.m.opt.iterations = self.solver_iterations
-            self.m.opt.warn_overflow = int(self.m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
-            # box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
-            # convex CCD path to the primitive box-box collider when NATIVECCD is disabled
             self.box_box = box_box or C.WARP_BOX_BOX
-            if self.box_box not in ("primitive", "ccd"):
-                raise ConfigError(f"backend warp: box_box expected 'primitive' or 'ccd'; found {self.box_box!r}")
-            if self.box_box == "primitive":
-                self.m.opt.disableflags = int(self.m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+            set_device_options(self.m, mjw, self.solver_iterations, self.box_box)
             self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
             self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
             self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)

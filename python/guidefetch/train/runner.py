@@ -14,7 +14,6 @@ Output directory layout (``--out DIR``):
 from __future__ import annotations
 
 import collections
-
 import csv
 import json
 import math
