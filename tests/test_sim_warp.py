@@ -100,11 +100,15 @@ def test_shared_model_serves_all_scenes_and_batched_fields_match_cpu_models():
         np.testing.assert_allclose(f["body_mass"], cpu.body_mass)
         np.testing.assert_allclose(f["body_invweight0"], cpu.body_invweight0, rtol=1e-12)
         np.testing.assert_allclose(f["dof_invweight0"], cpu.dof_invweight0, rtol=1e-12)
+        def unnamed(mm, gi):                      # (body, rank among the body's unnamed geoms)
+            b = mm.geom_bodyid[gi]
+            return mm.body(b).name, sum(1 for g in range(gi) if mm.geom_bodyid[g] == b and not mm.geom(g).name)
+        cpu_unnamed = {unnamed(cpu, g): g for g in range(cpu.ngeom) if not cpu.geom(g).name}
         for gi in range(shared.ngeom):            # geoms by name (the CPU model keeps visual geoms)
             name = shared.geom(gi).name
-            # unnamed robot geoms: same order, after the (stripped) worldbody geoms
+            # unnamed robot geoms: by body and order within it
             cg = (mujoco.mj_name2id(cpu, mujoco.mjtObj.mjOBJ_GEOM, name) if name
-                  else gi + cpu.ngeom - shared.ngeom)
+                  else cpu_unnamed.get(unnamed(shared, gi), -1))
             assert cg >= 0 and cpu.geom_bodyid[cg] == shared.geom_bodyid[gi], name
             np.testing.assert_allclose(f["geom_friction"][gi], cpu.geom_friction[cg], err_msg=name)
             np.testing.assert_allclose(f["geom_pos"][gi], cpu.geom_pos[cg], err_msg=name)
@@ -257,9 +261,10 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
         b.set_executor_config(gates)
         b.stabilize()
     ix = wb.ix
-    a, sep = ix.obj_qadr, ix.sensors["separation"][0]
+    a, sep = ix.obj_qadr, cb.ix.sensors["separation"][0]
+    assert "separation" not in ix.sensors           # the device model computes it in a kernel
     qw, qc = wb.d.qpos.numpy()[:, a:a + 7], cb.state[:, 1 + a:1 + a + 7]
-    sw, sc = wb.d.sensordata.numpy()[:, sep], cb._sens_last[:, sep]
+    sw, sc = wb.separation_m(), cb._sens_last[:, sep]
     for i, s in enumerate(MIXED):
         np.testing.assert_allclose(qw[i], qc[i], atol=1e-4, err_msg=f"{s}: settled object pose")
         assert sw[i] == pytest.approx(sc[i], abs=1e-4), f"{s}: separation warp {sw[i]} cpu {sc[i]}"
@@ -296,8 +301,7 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
     for i, s in enumerate(MIXED):
         d = np.abs(snap["cpu"][i, :, obj] - snap["warp"][i, :, obj]).max()
         assert d < 1e-3, f"{s}: object position warp vs cpu differs by {d} m during the grasp"
-    # separation above contact: the distance path (the probe mesh), which warp's primitive box-box
-    # collider would not give (it reads the 1 m cutoff off contact)
+    # separation above contact: the snapshot kernel's box-box distance against the CPU sensor
     sep_w, sep_c = snap["warp"][:, lift, F["separation_m"]], snap["cpu"][:, lift, F["separation_m"]]
     for i, s in enumerate(MIXED):
         assert sep_c[i].max() > 0.01, f"{s}: the lift never raised the base 10 mm off the support"
@@ -535,3 +539,80 @@ def test_gpu_ticks_match_cpu_backend():
         snaps[name] = np.array(out)
     diff = np.abs(snaps["cpu"] - snaps["warp"]).max()
     assert diff < 1e-3, diff
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+@pytest.mark.parametrize("scene", ["home", "hospital"])
+def test_separation_kernel_equals_the_cpu_sensor(scene):
+    """The warp backend computes ``separation`` in its snapshot kernel (box-box signed distance,
+    warp_kernels.box_box_distance) instead of a distance sensor. Over random cup poses around the
+    support -- resting 0.1 mm in, sunk up to 2 mm, raised, shifted off the edge, tilted up to 70
+    degrees, far away (cutoff) -- it equals the CPU backend's sensor (C MuJoCo's GJK/EPA on the probe
+    mesh) to 1 um."""
+    import math
+
+    import mujoco
+    import warp as wp
+
+    from guidefetch.sim import warp_kernels as WK
+    from guidefetch.sim.model import SEPARATION_CUTOFF_M, build_mission_model
+
+    wp.config.quiet = True
+    m = build_mission_model(scene)
+    d = mujoco.MjData(m)
+    gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+    base, support = gid("object_base"), gid("pickup_support")
+    qa = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "handled_cup_joint")]
+    sa = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "separation")]
+    mujoco.mj_forward(m, d)
+    q0 = d.qpos[qa:qa + 7].copy()
+    z_rest = q0[2] - d.sensordata[sa] - 1.3e-4            # the cup base 0.13 mm into the support
+    rng = np.random.default_rng(1)
+    rows, ref = [], []
+    for i in range(400):
+        q = q0.copy()
+        kind = i % 4
+        if kind == 0:                                      # resting / sunk, small tilt
+            q[2] = z_rest - rng.uniform(0, 0.002)
+            q[:2] += rng.normal(0, 0.01, 2)
+            ang = rng.uniform(0, 0.02)
+        elif kind == 1:                                    # lifted, hold-like
+            q[2] = z_rest + rng.uniform(0.0, 0.08)
+            q[:2] += rng.normal(0, 0.01, 2)
+            ang = rng.uniform(0, 0.1)
+        elif kind == 2:                                    # anywhere near, strongly tilted, off the edge
+            q[:3] += rng.normal(0, [0.15, 0.15, 0.05])
+            q[2] = max(q[2], z_rest - 0.002)
+            ang = rng.uniform(0, 1.2)
+        else:                                              # carried away: beyond the cutoff
+            q[:2] += rng.uniform(0.5, 2.0, 2) * rng.choice([-1, 1], 2)
+            ang = rng.uniform(0, 0.3)
+        ax = rng.normal(size=3)
+        dq = np.r_[math.cos(ang / 2), math.sin(ang / 2) * ax / np.linalg.norm(ax)]
+        mujoco.mju_mulQuat(q[3:], dq, q0[3:].copy())
+        d.qpos[qa:qa + 7] = q
+        mujoco.mj_forward(m, d)
+        ref.append(float(d.sensordata[sa]))
+        rows.append([*d.geom_xpos[base], *d.geom_xmat[base], *m.geom_size[base],
+                     *d.geom_xpos[support], *d.geom_xmat[support], *m.geom_size[support]])
+    ref = np.array(ref)
+    assert (ref < 0).sum() >= 50 and ((ref > 0) & (ref < SEPARATION_CUTOFF_M)).sum() >= 100
+    assert (ref == SEPARATION_CUTOFF_M).sum() >= 30
+
+    @wp.kernel
+    def dist(x: wp.array2d[wp.float64], cutoff: wp.float64, out: wp.array[wp.float64]):
+        i = wp.tid()
+        ca = wp.vec3d(x[i, 0], x[i, 1], x[i, 2])
+        Ra = wp.mat33d(x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11])
+        ha = wp.vec3d(x[i, 12], x[i, 13], x[i, 14])
+        cb = wp.vec3d(x[i, 15], x[i, 16], x[i, 17])
+        Rb = wp.mat33d(x[i, 18], x[i, 19], x[i, 20], x[i, 21], x[i, 22], x[i, 23], x[i, 24], x[i, 25], x[i, 26])
+        hb = wp.vec3d(x[i, 27], x[i, 28], x[i, 29])
+        out[i] = WK.box_box_distance(ca, Ra, ha, cb, Rb, hb, cutoff)
+
+    x = wp.array(np.array(rows), dtype=wp.float64, device="cpu")
+    out = wp.zeros(len(rows), dtype=wp.float64, device="cpu")
+    wp.launch(dist, dim=len(rows), inputs=[x, wp.float64(SEPARATION_CUTOFF_M), out], device="cpu")
+    got = out.numpy()
+    bad = np.nonzero(np.abs(got - ref) > 1e-6)[0]
+    assert not bad.size, (f"{bad.size} poses differ; first {[(float(got[i]), ref[i]) for i in bad[:5]]}")

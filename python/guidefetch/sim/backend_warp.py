@@ -44,6 +44,11 @@ from guidefetch.sim import constants as C
 from guidefetch.sim import controllers as K
 from guidefetch.sim.backend import WorldSpec
 from guidefetch.sim.backend_cpu import ModelIndex
+from guidefetch.sim.model import SEPARATION_CUTOFF_M
+
+SEPARATION_SENSOR = "separation"
+SEPARATION_PROBE_GEOM = "object_base_probe"      # sensor-only mesh twin of SEPARATION_GEOMS[0]
+SEPARATION_GEOMS = ("object_base", "pickup_support")    # the boxes the sensor's distance is between
 
 # Model fields that may differ between worlds; each is a batched ("*") mujoco_warp Model field.
 BATCHED_FIELDS = ("body_mass", "body_inertia", "body_invweight0", "body_subtreemass", "dof_invweight0",
@@ -82,10 +87,20 @@ _JACOBIAN = {"auto": mujoco.mjtJacobian.mjJAC_AUTO, "dense": mujoco.mjtJacobian.
 def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
     """Mission model without what never reaches the dynamics: the non-colliding worldbody geoms
     (visual-only scene furniture), cameras and lights (mujoco_warp updates their poses every
-    step: two kernel launches per substep for nothing)."""
+    step: two kernel launches per substep for nothing), and the ``separation`` distance sensor
+    with its sensor-only probe geom: mujoco_warp would run that mesh-box pair through its convex
+    CCD kernel (with EPA while the cup rests) in every world and substep, so the snapshot kernels
+    compute the separation themselves (warp_kernels.separation)."""
     spec = mujoco.MjSpec.from_string(xml)
     for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
         spec.delete(g)
+    for find, name in ((spec.sensor, SEPARATION_SENSOR), (spec.geom, SEPARATION_PROBE_GEOM),
+                       (spec.mesh, SEPARATION_PROBE_GEOM + "_mesh")):
+        el = find(name)
+        if el is None:
+            raise ConfigError(f"backend warp: expected {name!r} in the mission model (the separation "
+                              "sensor and its probe); found none")
+        spec.delete(el)
     for c in list(spec.cameras):
         spec.delete(c)
     for light in list(spec.lights):
@@ -348,8 +363,14 @@ class WarpBackend:
         self.finger_act = A(ix.finger_act.astype(np.int32), i32)
         self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
         S = ix.sensors
+        sep_g = [mujoco.mj_name2id(self.mjm, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SEPARATION_GEOMS]
+        types = [int(self.mjm.geom_type[g]) for g in sep_g]
+        if min(sep_g) < 0 or types != [int(mujoco.mjtGeom.mjGEOM_BOX)] * 2:
+            raise ConfigError(f"backend warp: separation expects box geoms {SEPARATION_GEOMS}; found ids {sep_g}, types {types}")
+        self.sep_geom = A(np.array(sep_g, np.int32), i32)
+        self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
         self.sadr = A(np.array([S[k][0] for k in ("object_pos", "object_quat", "ee_pos", "grasp_ref_pos",
-                                                   "pad_left_contact", "pad_right_contact", "separation",
+                                                   "pad_left_contact", "pad_right_contact",
                                                    "guider_root_pos", "fetcher_root_pos")], np.int32), i32)
         xy0 = np.stack([start["guider"], start["fetcher"]], 1) + self.offset_xy
         self.t_route = A(np.full((n, 2), -1, np.int32), i32)
@@ -407,6 +428,7 @@ class WarpBackend:
         p[WK.P_OPEN_M] = C.GRIPPER_OPEN_M
         p[WK.P_CLOSED_M] = C.GRIPPER_CLOSED_M - self.grasp_cfg.close_overshoot_m
         p[WK.P_FAULT_OPEN] = float(bool(getattr(cfg, "fault_gripper_never_closes", False)))
+        p[WK.P_SEP_CUTOFF] = SEPARATION_CUTOFF_M
         return p
 
     def set_executor_config(self, gate_cfg: dict) -> None:
@@ -434,7 +456,8 @@ class WarpBackend:
             self.t_route, self.t_s, self.t_xy, self.t_yaw, self.travelled, self.phase, self.was_sync,
             self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
             self.mocap_seq, self.progress, d.ctrl])
-        snap_in = [d.sensordata, self.sadr, self.progress, self.clock, self.par]
+        snap_in = [d.sensordata, self.sadr, d.geom_xpos, d.geom_xmat, self.sep_geom, self.sep_half,
+                   self.progress, self.clock, self.par]
         for k in range(ns):
             wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
                                                        self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
@@ -586,6 +609,15 @@ class WarpBackend:
             getattr(self.d, k).assign(v)
         wp.synchronize_device(self.device)
         return float(np.median(ts)) / self.nsub
+
+    def separation_m(self) -> np.ndarray:
+        """``(nworld,)`` separation from the device's current geom poses (what the next snapshot row
+        of a world at rest would read; tests and diagnostics)."""
+        wp = self.wp
+        out = wp.zeros(self.nworld, dtype=wp.float64, device=self.device)
+        wp.launch(self.WK.separation_now, dim=self.nworld, device=self.device,
+                  inputs=[self.d.geom_xpos, self.d.geom_xmat, self.sep_geom, self.sep_half, self.par, out])
+        return out.numpy()
 
     def solver_niter(self) -> np.ndarray:
         return self.d.solver_niter.numpy()

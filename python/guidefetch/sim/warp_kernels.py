@@ -39,15 +39,16 @@ K_STOW, K_STAGE, K_PREGRASP, K_GRASP, K_LIFT = range(5)
 
 # controller parameters ``par`` (float64) -- WarpBackend._params writes them in this order
 (P_SPEED0, P_SPEED1, P_BLEND, P_YAWRATE, P_TURNTOL, P_DT, P_ROOTZ0, P_ROOTZ1, P_STRIDE, P_THIGH_AMP,
- P_CALF_AMP, P_STAGE_S, P_APPROACH_S, P_LIFT_S, P_CLOSE_S, P_OPEN_M, P_CLOSED_M, P_FAULT_OPEN) = range(18)
-NPAR = 18
+ P_CALF_AMP, P_STAGE_S, P_APPROACH_S, P_LIFT_S, P_CLOSE_S, P_OPEN_M, P_CLOSED_M, P_FAULT_OPEN,
+ P_SEP_CUTOFF) = range(19)
+NPAR = 19
 
 # snapshot columns (guidefetch._core.SNAPSHOT_FIELDS; asserted against it in backend_warp)
 F_TIME, F_GX, F_GY, F_FX, F_FY, F_GPROG, F_FPROG, F_PADL, F_PADR = range(9)
 F_OBJ, F_OBJQ, F_SEP, F_EE, F_REF = 9, 12, 16, 17, 20
 
 # sensor addresses ``sadr`` (int32) -- WarpBackend writes them in this order
-S_OBJ, S_OBJQ, S_EE, S_REF, S_PADL, S_PADR, S_SEP, S_GROOT, S_FROOT = range(9)
+S_OBJ, S_OBJQ, S_EE, S_REF, S_PADL, S_PADR, S_GROOT, S_FROOT = range(8)
 
 
 @wp.func
@@ -294,6 +295,120 @@ def control_tick(
     ctrl[w, finger_act[1]] = wp.float32(g)
 
 
+# --- separation: exact signed distance between two boxes (the CPU ``separation`` sensor) ---------
+# The device model carries no distance sensor: mujoco_warp would send its mesh-box pair through
+# the convex CCD kernel (GJK, and EPA while the cup rests 0.1 mm into the support) in every world
+# and every substep. The snapshot kernels compute the same quantity here instead, in float64 from
+# the step's geom poses: separated boxes by brute force over their features (8 + 8 corners against
+# the other box, 12 x 12 edge pairs), overlapping boxes as minus the smallest overlap over the 15
+# separating axes (their penetration depth, which is what MuJoCo's EPA returns), cut off as the
+# sensor is (``min(d, cutoff)``).
+
+@wp.func
+def _box_axis(R: wp.mat33d, i: int) -> wp.vec3d:
+    return wp.vec3d(R[0, i], R[1, i], R[2, i])
+
+
+@wp.func
+def _point_box_dist(p: wp.vec3d, c: wp.vec3d, R: wp.mat33d, h: wp.vec3d) -> wp.float64:
+    loc = wp.transpose(R) @ (p - c)  # type: ignore[operator]  # warp's stubs lack float64 vector/matrix arithmetic
+    q = wp.vec3d(wp.clamp(loc[0], -h[0], h[0]), wp.clamp(loc[1], -h[1], h[1]), wp.clamp(loc[2], -h[2], h[2]))
+    return wp.length(loc - q)
+
+
+@wp.func
+def _seg_seg_dist(p1: wp.vec3d, q1: wp.vec3d, p2: wp.vec3d, q2: wp.vec3d) -> wp.float64:
+    """Closest distance of two segments of non-zero length (Ericson, Real-Time Collision
+    Detection, 5.1.9)."""
+    d1 = q1 - p1  # type: ignore[operator]  # warp's stubs lack float64 vector/matrix arithmetic
+    d2 = q2 - p2  # type: ignore[operator]  # warp's stubs lack float64 vector/matrix arithmetic
+    r = p1 - p2  # type: ignore[operator]  # warp's stubs lack float64 vector/matrix arithmetic
+    a = wp.dot(d1, d1)
+    e = wp.dot(d2, d2)
+    f = wp.dot(d2, r)
+    c = wp.dot(d1, r)
+    b = wp.dot(d1, d2)
+    den = a * e - b * b
+    s = wp.float64(0.0)
+    if den > wp.float64(1e-18) * a * e:
+        s = wp.clamp((b * f - c * e) / den, wp.float64(0.0), wp.float64(1.0))
+    t = (b * s + f) / e
+    if t < wp.float64(0.0):
+        t = wp.float64(0.0)
+        s = wp.clamp(-c / a, wp.float64(0.0), wp.float64(1.0))
+    elif t > wp.float64(1.0):
+        t = wp.float64(1.0)
+        s = wp.clamp((b - c) / a, wp.float64(0.0), wp.float64(1.0))
+    return wp.length((p1 + d1 * s) - (p2 + d2 * t))
+
+
+@wp.func
+def _edge_start(e: int) -> int:
+    """First corner of box edge ``e`` (0..11): edge ``e`` runs along axis ``e // 4``; ``e % 4``
+    picks the signs of the other two axes."""
+    i = e // 4
+    j = e % 4
+    return ((j & 1) << ((i + 1) % 3)) | (((j >> 1) & 1) << ((i + 2) % 3))
+
+
+@wp.func
+def _corner(c: wp.vec3d, R: wp.mat33d, h: wp.vec3d, v: int) -> wp.vec3d:
+    """Corner ``v`` (bits: sign of each local axis) of a box."""
+    sx = wp.float64(1.0) if (v & 1) != 0 else wp.float64(-1.0)
+    sy = wp.float64(1.0) if (v & 2) != 0 else wp.float64(-1.0)
+    sz = wp.float64(1.0) if (v & 4) != 0 else wp.float64(-1.0)
+    return c + R @ wp.vec3d(sx * h[0], sy * h[1], sz * h[2])  # type: ignore[operator]  # warp's stubs lack float64 vector/matrix arithmetic
+
+
+@wp.func
+def box_box_distance(ca: wp.vec3d, Ra: wp.mat33d, ha: wp.vec3d,
+                     cb: wp.vec3d, Rb: wp.mat33d, hb: wp.vec3d, cutoff: wp.float64) -> wp.float64:
+    """Signed distance of two boxes (centre, rotation with the box axes as columns, half sizes):
+    > 0 apart, < 0 the penetration depth; ``min(d, cutoff)``."""
+    dc = cb - ca  # type: ignore[operator]  # warp's stubs lack float64 vector/matrix arithmetic
+    min_ov = wp.float64(1e30)
+    sep = wp.float64(-1e30)          # largest separation along a tested axis (a lower bound)
+    for ax in range(15):
+        L = wp.vec3d()
+        if ax < 3:
+            L = _box_axis(Ra, ax)
+        elif ax < 6:
+            L = _box_axis(Rb, ax - 3)
+        else:
+            L = wp.cross(_box_axis(Ra, (ax - 6) // 3), _box_axis(Rb, (ax - 6) % 3))  # type: ignore[assignment]  # warp's stubs lack float64 vector/matrix arithmetic
+            n = wp.length(L)  # type: ignore[call-overload]  # warp's stubs lack float64 vector/matrix arithmetic
+            if n < wp.float64(1e-9):
+                continue                # parallel edges: covered by the face axes
+            L = L / n
+        ra = wp.float64(0.0)
+        rb = wp.float64(0.0)
+        for i in range(3):
+            ra += ha[i] * wp.abs(wp.dot(_box_axis(Ra, i), L))  # type: ignore[call-overload]  # warp's stubs lack float64 vector/matrix arithmetic
+            rb += hb[i] * wp.abs(wp.dot(_box_axis(Rb, i), L))  # type: ignore[call-overload]  # warp's stubs lack float64 vector/matrix arithmetic
+        ov = ra + rb - wp.abs(wp.dot(dc, L))  # type: ignore[call-overload]  # warp's stubs lack float64 vector/matrix arithmetic
+        min_ov = wp.min(min_ov, ov)
+        sep = wp.max(sep, -ov)
+    if min_ov >= wp.float64(0.0):
+        return wp.min(-min_ov, cutoff)
+    if sep >= cutoff:
+        return cutoff                   # the true distance is at least the axis separation
+    d = wp.float64(1e30)
+    for v in range(8):
+        d = wp.min(d, _point_box_dist(_corner(ca, Ra, ha, v), cb, Rb, hb))
+        d = wp.min(d, _point_box_dist(_corner(cb, Rb, hb, v), ca, Ra, ha))
+    # the 12 edges of a box: along axis i, between corners v and v | (1 << i) with bit i of v clear
+    for ea in range(12):
+        ia = ea // 4
+        va = _edge_start(ea)
+        pa = _corner(ca, Ra, ha, va)
+        qa = _corner(ca, Ra, ha, va | (1 << ia))
+        for eb in range(12):
+            ib = eb // 4
+            vb = _edge_start(eb)
+            d = wp.min(d, _seg_seg_dist(pa, qa, _corner(cb, Rb, hb, vb), _corner(cb, Rb, hb, vb | (1 << ib))))
+    return wp.min(d, cutoff)
+
+
 @wp.func
 def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
                  mocap_id: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
@@ -316,10 +431,40 @@ def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.arra
 
 
 @wp.func
+def _geom_box(w: int, g: int, geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33]):
+    p = geom_xpos[w, g]
+    R = geom_xmat[w, g]
+    return wp.vec3d(wp.float64(p[0]), wp.float64(p[1]), wp.float64(p[2])), wp.mat33d(
+        wp.float64(R[0, 0]), wp.float64(R[0, 1]), wp.float64(R[0, 2]),
+        wp.float64(R[1, 0]), wp.float64(R[1, 1]), wp.float64(R[1, 2]),
+        wp.float64(R[2, 0]), wp.float64(R[2, 1]), wp.float64(R[2, 2]))
+
+
+@wp.func
+def separation(w: int, geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33],
+               sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d], cutoff: wp.float64) -> wp.float64:
+    """World ``w``'s separation (object base box against the pickup support box) from the geom
+    poses of the step just taken -- the kinematics its sensors saw."""
+    ca, Ra = _geom_box(w, sep_geom[0], geom_xpos, geom_xmat)
+    cb, Rb = _geom_box(w, sep_geom[1], geom_xpos, geom_xmat)
+    return box_box_distance(ca, Ra, sep_half[w, 0], cb, Rb, sep_half[w, 1], cutoff)
+
+
+@wp.kernel
+def separation_now(geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32],
+                   sep_half: wp.array2d[wp.vec3d], par: wp.array[wp.float64], out: wp.array[wp.float64]):
+    """Every world's separation from the current geom poses (tests, diagnostics)."""
+    w = wp.tid()
+    out[w] = separation(w, geom_xpos, geom_xmat, sep_geom, sep_half, par[P_SEP_CUTOFF])
+
+
+@wp.func
 def _snapshot_row(w: int, k: int, cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32],
-                  sadr: wp.array[wp.int32], progress: wp.array3d[wp.float64],
+                  sadr: wp.array[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33],
+                  sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64],
                   clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
-    """Row ``k`` of the tick's snapshot from the sensors of substep ``k`` (CpuBackend.tick)."""
+    """Row ``k`` of the tick's snapshot from the sensors of substep ``k`` (CpuBackend.tick); the
+    separation from that step's geom poses (:func:`separation`)."""
     if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
         return
     snap[w, k, F_TIME] = clock[0] + par[P_DT] * wp.float64(k + 1)
@@ -343,7 +488,7 @@ def _snapshot_row(w: int, k: int, cmd: wp.array2d[wp.float64], sens: wp.array2d[
         snap[w, k, F_REF + j] = wp.float64(sens[w, sadr[S_REF] + j])
     for j in range(4):
         snap[w, k, F_OBJQ + j] = wp.float64(sens[w, sadr[S_OBJQ] + j])
-    snap[w, k, F_SEP] = wp.float64(sens[w, sadr[S_SEP]])
+    snap[w, k, F_SEP] = separation(w, geom_xpos, geom_xmat, sep_geom, sep_half, par[P_SEP_CUTOFF])
 
 
 @wp.func
@@ -382,26 +527,29 @@ def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64]
                   mocap_id: wp.array[wp.int32], k: int, frozen_qpos: wp.array2d[wp.float32],
                   qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
                   mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat],
-                  sens: wp.array2d[wp.float32], sadr: wp.array[wp.int32], progress: wp.array3d[wp.float64],
+                  sens: wp.array2d[wp.float32], sadr: wp.array[wp.int32], geom_xpos: wp.array2d[wp.vec3],
+                  geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d],
+                  progress: wp.array3d[wp.float64],
                   clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
     """Between two physics steps, one launch: snapshot row ``k - 1`` from the sensors of the step
     just taken (none for ``k = 0``), then substep ``k``'s root poses."""
     w = wp.tid()
     if k > 0:
-        _snapshot_row(w, k - 1, cmd, sens, sadr, progress, clock, par, snap)
+        _snapshot_row(w, k - 1, cmd, sens, sadr, geom_xpos, geom_xmat, sep_geom, sep_half, progress, clock, par, snap)
     _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat)
 
 
 @wp.kernel
 def tick_finish(cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32], sadr: wp.array[wp.int32],
-                progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
+                geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32],
+                sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
                 t_yaw: wp.array2d[wp.float64], sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
                 obj_qadr: int, obj_dadr: int, nsub: int,
                 qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32], snap: wp.array3d[wp.float64]):
     """After the last physics step, one launch: its snapshot row, then the tick's end (object
     sync, frozen rows)."""
     w = wp.tid()
-    _snapshot_row(w, nsub - 1, cmd, sens, sadr, progress, clock, par, snap)
+    _snapshot_row(w, nsub - 1, cmd, sens, sadr, geom_xpos, geom_xmat, sep_geom, sep_half, progress, clock, par, snap)
     _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap)
 
 
