@@ -365,10 +365,13 @@ def box_box_distance(ca: wp.vec3d, Ra: wp.mat33d, ha: wp.vec3d,
                      cb: wp.vec3d, Rb: wp.mat33d, hb: wp.vec3d, cutoff: wp.float64) -> wp.float64:
     """Signed distance of two boxes (centre, rotation with the box axes as columns, half sizes):
     > 0 apart, < 0 the penetration depth; ``min(d, cutoff)``."""
+    # loop bounds are variables so that warp emits real loops: unrolled (literal bounds up to 16),
+    # the 144 inlined edge pairs, in two kernels, take NVRTC many minutes to compile
+    n_axes, n_corners, n_edges = int(15), int(8), int(12)
     dc = cb - ca  # type: ignore[operator]  # warp's stubs lack float64 vector/matrix arithmetic
     min_ov = wp.float64(1e30)
     sep = wp.float64(-1e30)          # largest separation along a tested axis (a lower bound)
-    for ax in range(15):
+    for ax in range(n_axes):
         L = wp.vec3d()
         if ax < 3:
             L = _box_axis(Ra, ax)
@@ -393,16 +396,16 @@ def box_box_distance(ca: wp.vec3d, Ra: wp.mat33d, ha: wp.vec3d,
     if sep >= cutoff:
         return cutoff                   # the true distance is at least the axis separation
     d = wp.float64(1e30)
-    for v in range(8):
+    for v in range(n_corners):
         d = wp.min(d, _point_box_dist(_corner(ca, Ra, ha, v), cb, Rb, hb))
         d = wp.min(d, _point_box_dist(_corner(cb, Rb, hb, v), ca, Ra, ha))
     # the 12 edges of a box: along axis i, between corners v and v | (1 << i) with bit i of v clear
-    for ea in range(12):
+    for ea in range(n_edges):
         ia = ea // 4
         va = _edge_start(ea)
         pa = _corner(ca, Ra, ha, va)
         qa = _corner(ca, Ra, ha, va | (1 << ia))
-        for eb in range(12):
+        for eb in range(n_edges):
             ib = eb // 4
             vb = _edge_start(eb)
             d = wp.min(d, _seg_seg_dist(pa, qa, _corner(cb, Rb, hb, vb), _corner(cb, Rb, hb, vb | (1 << ib))))
