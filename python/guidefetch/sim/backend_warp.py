@@ -17,9 +17,12 @@ One control tick (``tick``)::
 
     host: pack executor commands -> pinned (nworld, 8) float64; launch the tick graph; synchronize
     graph: H2D commands, control_tick (transport, gait, arm, sync capture)
-           nsub x [substep_begin (snapshot row k-1 | mocap of k, frozen hold), mjw.step]
+           nsub x [substep_begin (snapshot row k-1 | mocap of k, frozen hold), mjw.step, pad_contacts]
            tick_finish (last snapshot row, object sync, frozen rows), advance_clock,
            D2H snapshot (nworld, nsub, NFIELD) float64 -> pinned numpy view -> executor
+
+The device model carries no sensors (:func:`_strip_visual`): the snapshot rows read what the CPU
+backend's sensors read from the step's kinematics and contacts, and compute the separation.
 
 Finished worlds (``active`` False) are held at their final state by ``substep_begin`` and skipped
 by every controller/snapshot kernel; their rows repeat the last values (as on the CPU).
@@ -87,10 +90,12 @@ _JACOBIAN = {"auto": mujoco.mjtJacobian.mjJAC_AUTO, "dense": mujoco.mjtJacobian.
 def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
     """Mission model without what never reaches the dynamics: the non-colliding worldbody geoms
     (visual-only scene furniture), cameras and lights (mujoco_warp updates their poses every
-    step: two kernel launches per substep for nothing), and the ``separation`` distance sensor
-    with its sensor-only probe geom: mujoco_warp would run that mesh-box pair through its convex
-    CCD kernel (with EPA while the cup rests) in every world and substep, so the snapshot kernels
-    compute the separation themselves (warp_kernels.separation)."""
+    step: two kernel launches per substep for nothing), and every sensor, with the separation
+    sensor's sensor-only probe geom: the snapshot kernels read what the CPU backend's sensors
+    read straight from the step's kinematics and contacts (warp_kernels._snapshot_row,
+    pad_contacts, separation). mujoco_warp's sensor stages cost about five launches a substep, and
+    the distance sensor's mesh-box pair ran its convex CCD kernel (EPA while the cup rests) in
+    every world and substep."""
     spec = mujoco.MjSpec.from_string(xml)
     for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
         spec.delete(g)
@@ -101,6 +106,8 @@ def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
             raise ConfigError(f"backend warp: expected {name!r} in the mission model (the separation "
                               "sensor and its probe); found none")
         spec.delete(el)
+    for sensor in list(spec.sensors):
+        spec.delete(sensor)
     for c in list(spec.cameras):
         spec.delete(c)
     for light in list(spec.lights):
@@ -150,7 +157,9 @@ def shared_mission_model(scenes, jacobian: str = "auto") -> tuple[mujoco.MjModel
 
 
 def set_device_options(m, mjw, iterations: int, box_box: str) -> None:
-    """The warp backend's solver and collider settings on a mujoco_warp ``Model``:
+    """The warp backend's solver, collider and sensor settings on a mujoco_warp ``Model``:
+    - sensors off (the backend's device model has none; the snapshot kernels read the
+      kinematics; the per-scene layout bench keeps its physics like for like);
     - the float32 Newton iteration cap (constants.WARP_SOLVER_ITERATIONS says why); hits are
       counted per world in d.overflow (``solver_cap_hits``), not printed from the kernel;
     - the box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
@@ -158,6 +167,7 @@ def set_device_options(m, mjw, iterations: int, box_box: str) -> None:
     if box_box not in ("primitive", "ccd"):
         raise ConfigError(f"backend warp: box_box expected 'primitive' or 'ccd'; found {box_box!r}")
     m.opt.iterations = iterations
+    m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_SENSOR)   # none are read
     m.opt.warn_overflow = int(m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
     if box_box == "primitive":
         m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
@@ -362,16 +372,23 @@ class WarpBackend:
         self.arm_act = A(ix.arm_act.astype(np.int32), i32)
         self.finger_act = A(ix.finger_act.astype(np.int32), i32)
         self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
-        S = ix.sensors
+        def oid(kind, name):
+            i = mujoco.mj_name2id(self.mjm, kind, name)
+            if i < 0:
+                raise ConfigError(f"backend warp: expected {name!r} in the mission model; found none")
+            return i
+        B, S, G = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_GEOM
+        kid = [oid(B, "handled_cup"), oid(S, "fetcher_ee"), oid(S, "object_grasp_ref"), oid(B, "guider_root"),
+               oid(B, "fetcher_root"), oid(G, "fetcher_pad_left"), oid(G, "fetcher_pad_right"), oid(B, "handled_cup")]
+        assert len(kid) == WK.NKID
+        self.kid = A(np.array(kid, np.int32), i32)
+        self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
         sep_g = [mujoco.mj_name2id(self.mjm, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SEPARATION_GEOMS]
         types = [int(self.mjm.geom_type[g]) for g in sep_g]
         if min(sep_g) < 0 or types != [int(mujoco.mjtGeom.mjGEOM_BOX)] * 2:
             raise ConfigError(f"backend warp: separation expects box geoms {SEPARATION_GEOMS}; found ids {sep_g}, types {types}")
         self.sep_geom = A(np.array(sep_g, np.int32), i32)
         self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
-        self.sadr = A(np.array([S[k][0] for k in ("object_pos", "object_quat", "ee_pos", "grasp_ref_pos",
-                                                   "pad_left_contact", "pad_right_contact",
-                                                   "guider_root_pos", "fetcher_root_pos")], np.int32), i32)
         xy0 = np.stack([start["guider"], start["fetcher"]], 1) + self.offset_xy
         self.t_route = A(np.full((n, 2), -1, np.int32), i32)
         self.t_s = A(np.zeros((n, 2)))
@@ -456,13 +473,18 @@ class WarpBackend:
             self.t_route, self.t_s, self.t_xy, self.t_yaw, self.travelled, self.phase, self.was_sync,
             self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
             self.mocap_seq, self.progress, d.ctrl])
-        snap_in = [d.sensordata, self.sadr, d.geom_xpos, d.geom_xmat, self.sep_geom, self.sep_half,
-                   self.progress, self.clock, self.par]
+        snap_in = [d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
+                   self.sep_half, self.progress, self.clock, self.par]
+        from mujoco_warp._src.types import ContactType
+
+        contacts_in = [d.nacon, d.contact.geom, d.contact.worldid, d.contact.type, self.m.geom_bodyid, self.kid,
+                       int(ContactType.CONSTRAINT), self.pad]
         for k in range(ns):
             wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
                                                        self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
                                                        *snap_in, self.snap_dev])
             self.mjw.step(self.m, d)
+            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts_in)
         wp.launch(WK.tick_finish, dim=n, inputs=[self.cmd_dev, *snap_in, self.t_yaw, self.sync_rel, self.sync_q,
                                                  self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel,
                                                  self.snap_dev])

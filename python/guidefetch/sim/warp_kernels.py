@@ -17,9 +17,14 @@ Mirrored functions (keep in step with their CPU counterparts):
 - :func:`_tick_end`          the second half of ``CpuBackend._sync`` (object imposed on the end
                              effector, velocity zeroed) and the frozen-row repeat of inactive worlds
 
+- :func:`_snapshot_row`      ``CpuBackend.tick``'s snapshot rows. The device model has no sensors:
+                             the row reads the step's kinematics (``xpos``, ``xquat``,
+                             ``site_xpos``), the pad contacts flagged by :func:`pad_contacts`, and
+                             the separation computed by :func:`box_box_distance`
+
 Launches per tick: ``control_tick``; per substep ``k`` ``substep_begin`` (snapshot row ``k - 1``,
-root poses of ``k``) and the physics step; ``tick_finish`` (last row, object sync, frozen rows);
-``advance_clock``.
+root poses of ``k``), the physics step and ``pad_contacts``; ``tick_finish`` (last row, object
+sync, frozen rows); ``advance_clock``.
 """
 from __future__ import annotations
 
@@ -47,8 +52,11 @@ NPAR = 19
 F_TIME, F_GX, F_GY, F_FX, F_FY, F_GPROG, F_FPROG, F_PADL, F_PADR = range(9)
 F_OBJ, F_OBJQ, F_SEP, F_EE, F_REF = 9, 12, 16, 17, 20
 
-# sensor addresses ``sadr`` (int32) -- WarpBackend writes them in this order
-S_OBJ, S_OBJQ, S_EE, S_REF, S_PADL, S_PADR, S_GROOT, S_FROOT = range(8)
+# model ids ``kid`` (int32) read by the snapshot kernels -- WarpBackend writes them in this order:
+# the cup body (xbody: object_pos/quat), the end-effector and grasp-reference sites, the two root
+# bodies, the two pad geoms, the cup body again (contact sensors' body2)
+KID_OBJ, KID_EE, KID_REF, KID_GROOT, KID_FROOT, KID_PADL, KID_PADR, KID_CUP = range(8)
+NKID = 8
 
 
 @wp.func
@@ -462,36 +470,65 @@ def separation_now(geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat3
 
 
 @wp.func
-def _snapshot_row(w: int, k: int, cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32],
-                  sadr: wp.array[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33],
+def _snapshot_row(w: int, k: int, cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3],
+                  xquat: wp.array2d[wp.quat], site_xpos: wp.array2d[wp.vec3], kid: wp.array[wp.int32],
+                  pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33],
                   sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64],
                   clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
-    """Row ``k`` of the tick's snapshot from the sensors of substep ``k`` (CpuBackend.tick); the
-    separation from that step's geom poses (:func:`separation`)."""
-    if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
+    """Row ``k`` of the tick's snapshot from the kinematics and contacts of substep ``k`` -- what
+    the CPU backend's sensors read there (CpuBackend.tick; the sensors are listed in
+    ``sim/model.py``): frame positions and the cup's orientation straight from ``xpos`` /
+    ``xquat`` / ``site_xpos``, the pad contacts from :func:`pad_contacts`, the separation from the
+    step's geom poses (:func:`separation`). Then the pad flags are cleared for the next step."""
+    if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
+        snap[w, k, F_TIME] = clock[0] + par[P_DT] * wp.float64(k + 1)
+        g = xpos[w, kid[KID_GROOT]]
+        f = xpos[w, kid[KID_FROOT]]
+        snap[w, k, F_GX] = wp.float64(g[0])
+        snap[w, k, F_GY] = wp.float64(g[1])
+        snap[w, k, F_FX] = wp.float64(f[0])
+        snap[w, k, F_FY] = wp.float64(f[1])
+        snap[w, k, F_GPROG] = progress[w, k, 0]
+        snap[w, k, F_FPROG] = progress[w, k, 1]
+        snap[w, k, F_PADL] = wp.float64(pad[w, 0])
+        snap[w, k, F_PADR] = wp.float64(pad[w, 1])
+        o = xpos[w, kid[KID_OBJ]]
+        e = site_xpos[w, kid[KID_EE]]
+        r = site_xpos[w, kid[KID_REF]]
+        q = xquat[w, kid[KID_OBJ]]
+        for j in range(3):
+            snap[w, k, F_OBJ + j] = wp.float64(o[j])
+            snap[w, k, F_EE + j] = wp.float64(e[j])
+            snap[w, k, F_REF + j] = wp.float64(r[j])
+        for j in range(4):
+            snap[w, k, F_OBJQ + j] = wp.float64(q[j])
+        snap[w, k, F_SEP] = separation(w, geom_xpos, geom_xmat, sep_geom, sep_half, par[P_SEP_CUTOFF])
+    pad[w, 0] = 0
+    pad[w, 1] = 0
+
+
+@wp.kernel
+def pad_contacts(nacon: wp.array[wp.int32], contact_geom: wp.array[wp.vec2i], contact_worldid: wp.array[wp.int32],
+                 contact_type: wp.array[wp.int32], geom_bodyid: wp.array[wp.int32], kid: wp.array[wp.int32],
+                 constraint_bit: int, pad: wp.array2d[wp.int32]):
+    """After a physics step, one thread per contact slot: flag ``pad[w, side] = 1`` when a
+    constraint contact involves that pad geom and a geom of the cup body -- the CPU backend's
+    ``contact`` sensors (geom1 = pad, body2 = cup, ``found`` > 0), as mujoco_warp's own contact
+    sensor matches them (sensor._contact_match: constraint contacts, either order)."""
+    c = wp.tid()
+    if c >= nacon[0]:
         return
-    snap[w, k, F_TIME] = clock[0] + par[P_DT] * wp.float64(k + 1)
-    snap[w, k, F_GX] = wp.float64(sens[w, sadr[S_GROOT] + 0])
-    snap[w, k, F_GY] = wp.float64(sens[w, sadr[S_GROOT] + 1])
-    snap[w, k, F_FX] = wp.float64(sens[w, sadr[S_FROOT] + 0])
-    snap[w, k, F_FY] = wp.float64(sens[w, sadr[S_FROOT] + 1])
-    snap[w, k, F_GPROG] = progress[w, k, 0]
-    snap[w, k, F_FPROG] = progress[w, k, 1]
-    pl = wp.float64(0.0)
-    if sens[w, sadr[S_PADL]] > wp.float32(0.0):
-        pl = wp.float64(1.0)
-    pr = wp.float64(0.0)
-    if sens[w, sadr[S_PADR]] > wp.float32(0.0):
-        pr = wp.float64(1.0)
-    snap[w, k, F_PADL] = pl
-    snap[w, k, F_PADR] = pr
-    for j in range(3):
-        snap[w, k, F_OBJ + j] = wp.float64(sens[w, sadr[S_OBJ] + j])
-        snap[w, k, F_EE + j] = wp.float64(sens[w, sadr[S_EE] + j])
-        snap[w, k, F_REF + j] = wp.float64(sens[w, sadr[S_REF] + j])
-    for j in range(4):
-        snap[w, k, F_OBJQ + j] = wp.float64(sens[w, sadr[S_OBJQ] + j])
-    snap[w, k, F_SEP] = separation(w, geom_xpos, geom_xmat, sep_geom, sep_half, par[P_SEP_CUTOFF])
+    if (contact_type[c] & constraint_bit) == 0:
+        return
+    g = contact_geom[c]
+    cup = kid[KID_CUP]
+    if geom_bodyid[g[0]] != cup and geom_bodyid[g[1]] != cup:
+        return
+    w = contact_worldid[c]
+    for side in range(2):
+        pg = kid[KID_PADL + side]
+        if g[0] == pg or g[1] == pg:
+            pad[w, side] = 1
 
 
 @wp.func
@@ -530,7 +567,8 @@ def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64]
                   mocap_id: wp.array[wp.int32], k: int, frozen_qpos: wp.array2d[wp.float32],
                   qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
                   mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat],
-                  sens: wp.array2d[wp.float32], sadr: wp.array[wp.int32], geom_xpos: wp.array2d[wp.vec3],
+                  xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat], site_xpos: wp.array2d[wp.vec3],
+                  kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3],
                   geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d],
                   progress: wp.array3d[wp.float64],
                   clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
@@ -538,13 +576,14 @@ def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64]
     just taken (none for ``k = 0``), then substep ``k``'s root poses."""
     w = wp.tid()
     if k > 0:
-        _snapshot_row(w, k - 1, cmd, sens, sadr, geom_xpos, geom_xmat, sep_geom, sep_half, progress, clock, par, snap)
+        _snapshot_row(w, k - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
+                      progress, clock, par, snap)
     _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat)
 
 
 @wp.kernel
-def tick_finish(cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32], sadr: wp.array[wp.int32],
-                geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32],
+def tick_finish(cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat],
+                site_xpos: wp.array2d[wp.vec3], kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32],
                 sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
                 t_yaw: wp.array2d[wp.float64], sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
                 obj_qadr: int, obj_dadr: int, nsub: int,
@@ -552,7 +591,8 @@ def tick_finish(cmd: wp.array2d[wp.float64], sens: wp.array2d[wp.float32], sadr:
     """After the last physics step, one launch: its snapshot row, then the tick's end (object
     sync, frozen rows)."""
     w = wp.tid()
-    _snapshot_row(w, nsub - 1, cmd, sens, sadr, geom_xpos, geom_xmat, sep_geom, sep_half, progress, clock, par, snap)
+    _snapshot_row(w, nsub - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
+                  progress, clock, par, snap)
     _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap)
 
 
