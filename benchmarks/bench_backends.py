@@ -37,24 +37,24 @@ def gpu_name() -> str:
 
 
 def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
-    """Alternative layout: one full mission model per scene, each with its own nworld, captured as
-    three graphs of nsub steps replayed back to back. Physics only, standing worlds."""
+    """Alternative layout: one mission model per scene (stripped as the backend's device model is),
+    each with its own nworld, captured as three graphs of nsub steps replayed back to back.
+    Physics only, standing worlds."""
     import mujoco
     import numpy as np
     import warp as wp
     import mujoco_warp as mjw
 
     from guidefetch.sim import constants as C
-    from guidefetch.sim.backend_warp import _JACOBIAN, set_device_options
-    from guidefetch.sim.model import build_mission_model
+    from guidefetch.sim.backend_warp import _strip_visual, set_device_options
+    from guidefetch.sim.model import mission_xml
     from guidefetch.sim.world import reset_mission_data
 
     nsub = 4
     graphs = []
     keep = []
     for s in ("home", "supermarket", "hospital"):
-        mjm = build_mission_model(s)
-        mjm.opt.jacobian = _JACOBIAN[C.WARP_JACOBIAN]
+        mjm = _strip_visual(mission_xml(s), C.WARP_JACOBIAN)   # the backend's device model, per scene
         d0 = mujoco.MjData(mjm)
         reset_mission_data(mjm, d0, s, "parallel", None)
         m = mjw.put_model(mjm)
