@@ -46,10 +46,9 @@ from guidefetch.errors import BackendUnavailable, ConfigError
 from guidefetch.sim import constants as C
 from guidefetch.sim import controllers as K
 from guidefetch.sim.backend import WorldSpec
-from guidefetch.sim.backend_cpu import ModelIndex
+from guidefetch.sim.backend_cpu import ModelIndex, _name
 from guidefetch.sim.model import SEPARATION_CUTOFF_M
 
-SEPARATION_SENSOR = "separation"
 SEPARATION_PROBE_GEOM = "object_base_probe"      # sensor-only mesh twin of SEPARATION_GEOMS[0]
 SEPARATION_GEOMS = ("object_base", "pickup_support")    # the boxes the sensor's distance is between
 
@@ -99,12 +98,11 @@ def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_string(xml)
     for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
         spec.delete(g)
-    for find, name in ((spec.sensor, SEPARATION_SENSOR), (spec.geom, SEPARATION_PROBE_GEOM),
-                       (spec.mesh, SEPARATION_PROBE_GEOM + "_mesh")):
+    for find, name in ((spec.geom, SEPARATION_PROBE_GEOM), (spec.mesh, SEPARATION_PROBE_GEOM + "_mesh")):
         el = find(name)
         if el is None:
-            raise ConfigError(f"backend warp: expected {name!r} in the mission model (the separation "
-                              "sensor and its probe); found none")
+            raise ConfigError(f"backend warp: expected {name!r} (the separation sensor's probe) in the "
+                              "mission model; found none")
         spec.delete(el)
     for sensor in list(spec.sensors):
         spec.delete(sensor)
@@ -372,21 +370,20 @@ class WarpBackend:
         self.arm_act = A(ix.arm_act.astype(np.int32), i32)
         self.finger_act = A(ix.finger_act.astype(np.int32), i32)
         self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
-        def oid(kind, name):
-            i = mujoco.mj_name2id(self.mjm, kind, name)
-            if i < 0:
-                raise ConfigError(f"backend warp: expected {name!r} in the mission model; found none")
-            return i
-        B, S, G = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_GEOM
-        kid = [oid(B, "handled_cup"), oid(S, "fetcher_ee"), oid(S, "object_grasp_ref"), oid(B, "guider_root"),
-               oid(B, "fetcher_root"), oid(G, "fetcher_pad_left"), oid(G, "fetcher_pad_right"), oid(B, "handled_cup")]
+        mjm, B, S, G = self.mjm, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_GEOM
+        kid = [ix.obj_body, _name(mjm, S, "fetcher_ee"), _name(mjm, S, "object_grasp_ref"),
+               _name(mjm, B, "guider_root"), _name(mjm, B, "fetcher_root"),
+               _name(mjm, G, "fetcher_pad_left"), _name(mjm, G, "fetcher_pad_right")]
         assert len(kid) == WK.NKID
         self.kid = A(np.array(kid, np.int32), i32)
         self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
-        sep_g = [mujoco.mj_name2id(self.mjm, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SEPARATION_GEOMS]
-        types = [int(self.mjm.geom_type[g]) for g in sep_g]
-        if min(sep_g) < 0 or types != [int(mujoco.mjtGeom.mjGEOM_BOX)] * 2:
-            raise ConfigError(f"backend warp: separation expects box geoms {SEPARATION_GEOMS}; found ids {sep_g}, types {types}")
+        from mujoco_warp._src.types import ContactType
+
+        self._constraint_bit = int(ContactType.CONSTRAINT)
+        sep_g = [_name(mjm, G, g) for g in SEPARATION_GEOMS]
+        types = [int(mjm.geom_type[g]) for g in sep_g]
+        if types != [int(mujoco.mjtGeom.mjGEOM_BOX)] * 2:
+            raise ConfigError(f"backend warp: separation expects box geoms {SEPARATION_GEOMS}; found types {types}")
         self.sep_geom = A(np.array(sep_g, np.int32), i32)
         self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
         xy0 = np.stack([start["guider"], start["fetcher"]], 1) + self.offset_xy
@@ -475,10 +472,8 @@ class WarpBackend:
             self.mocap_seq, self.progress, d.ctrl])
         snap_in = [d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
                    self.sep_half, self.progress, self.clock, self.par]
-        from mujoco_warp._src.types import ContactType
-
         contacts_in = [d.nacon, d.contact.geom, d.contact.worldid, d.contact.type, self.m.geom_bodyid, self.kid,
-                       int(ContactType.CONSTRAINT), self.pad]
+                       self._constraint_bit, self.pad]
         for k in range(ns):
             wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
                                                        self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,

@@ -44,8 +44,9 @@ WARP_NJMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NJMAX", "256"))
 # Box-box contacts on the warp backend: "primitive" is mujoco_warp's port of C MuJoCo's box-box
 # collider (mjc_BoxBox, what the CPU backend uses; mujoco_warp selects it when NATIVECCD is
 # disabled); "ccd" is mujoco_warp's default, its general convex (GJK/EPA) path, several kernel
-# launches per substep. Cylinder-box and mesh-box pairs are convex on both backends either way,
-# so the separation sensor (object_base_probe, a mesh, against the support) keeps its distance.
+# launches per substep. Cylinder-box and mesh-box pairs are convex on both backends either way:
+# on the CPU the separation sensor (object_base_probe, a mesh, against the support) keeps its
+# distance; the warp device model has no sensors and computes the separation in a kernel.
 WARP_BOX_BOX = os.environ.get("GUIDEFETCH_WARP_BOX_BOX", "primitive")
 # (the GUIDEFETCH_WARP_* variables exist for benchmarks/profile_warp.py; run records carry
 # the values in effect, as every constant here)

@@ -53,10 +53,10 @@ F_TIME, F_GX, F_GY, F_FX, F_FY, F_GPROG, F_FPROG, F_PADL, F_PADR = range(9)
 F_OBJ, F_OBJQ, F_SEP, F_EE, F_REF = 9, 12, 16, 17, 20
 
 # model ids ``kid`` (int32) read by the snapshot kernels -- WarpBackend writes them in this order:
-# the cup body (xbody: object_pos/quat), the end-effector and grasp-reference sites, the two root
-# bodies, the two pad geoms, the cup body again (contact sensors' body2)
-KID_OBJ, KID_EE, KID_REF, KID_GROOT, KID_FROOT, KID_PADL, KID_PADR, KID_CUP = range(8)
-NKID = 8
+# the cup body (xbody: object_pos/quat; the contact sensors' body2), the end-effector and
+# grasp-reference sites, the two root bodies, the two pad geoms
+KID_OBJ, KID_EE, KID_REF, KID_GROOT, KID_FROOT, KID_PADL, KID_PADR = range(7)
+NKID = 7
 
 
 @wp.func
@@ -521,7 +521,7 @@ def pad_contacts(nacon: wp.array[wp.int32], contact_geom: wp.array[wp.vec2i], co
     if (contact_type[c] & constraint_bit) == 0:
         return
     g = contact_geom[c]
-    cup = kid[KID_CUP]
+    cup = kid[KID_OBJ]
     if geom_bodyid[g[0]] != cup and geom_bodyid[g[1]] != cup:
         return
     w = contact_worldid[c]
