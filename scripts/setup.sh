@@ -9,6 +9,8 @@ PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 # shellcheck disable=SC1091
 source .venv/bin/activate
+# no pip cache: it would keep a second copy of every wheel (CI machines can have only a few GB free)
+export PIP_NO_CACHE_DIR=1
 python -m pip install -q -U pip
 python -m pip install -q "maturin>=1.5,<2"
 # Runtime + test dependencies from pyproject (the wheel itself is installed below).

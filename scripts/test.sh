@@ -5,13 +5,19 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 source .venv/bin/activate
-# Test-only extras: torch + rsl-rl + tensordict for the training smoke (CPU), ray for the sweep
-# kill test, warp-lang + mujoco-warp (the `warp` extra) so the warp backend's kernels run on warp's
-# CPU device, and mypy for the static check of the GPU path. GUIDEFETCH_SKIP_TEST_EXTRAS=1 skips
-# them (those tests then skip cleanly, and so does the type check).
+# Test-only extras: warp-lang + mujoco-warp (the `warp` extra) so the warp backend's kernels run on
+# warp's CPU device in CI, mypy for the static check of the GPU path, ray for the sweep kill test,
+# and torch + rsl-rl + tensordict for the training smoke (CPU). scripts/pip_lowdisk.py installs
+# them one large wheel at a time with no pip cache (torch with its CUDA libraries is ~5 GB
+# installed). The training group is optional: if it cannot be installed (e.g. no space left on
+# the device) it is rolled back, a "SKIPPED test extras training" line says why, and the training
+# tests skip; GUIDEFETCH_REQUIRE_TEST_EXTRAS=1 makes that fatal. GUIDEFETCH_SKIP_TEST_EXTRAS=1
+# skips all extras (those tests then skip cleanly, and so does the type check).
+export PIP_NO_CACHE_DIR=1
 if [ "${GUIDEFETCH_SKIP_TEST_EXTRAS:-0}" != "1" ]; then
-  python -m pip install -q torch "rsl-rl-lib==5.5.1" tensordict "ray==2.60.0" \
-    "warp-lang==1.19.0" "mujoco-warp==4.0.0" "mypy==2.4.1"
+  python scripts/pip_lowdisk.py "warp-lang==1.19.0" "mujoco-warp==4.0.0" "mypy==2.4.1" "ray==2.60.0"
+  python scripts/pip_lowdisk.py --optional training \
+    "torch==2.15.0" "rsl-rl-lib==5.5.1" "tensordict==0.15.7"
 fi
 export RAY_USAGE_STATS_ENABLED=0
 if command -v cargo-nextest >/dev/null 2>&1; then
