@@ -616,3 +616,23 @@ def test_separation_kernel_equals_the_cpu_sensor(scene):
     got = out.numpy()
     bad = np.nonzero(np.abs(got - ref) > 1e-6)[0]
     assert not bad.size, (f"{bad.size} poses differ; first {[(float(got[i]), ref[i]) for i in bad[:5]]}")
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_device_tick_launches_no_sensor_stage_and_one_ccd_a_substep(tmp_path):
+    """tools/count_launches.py on warp's CPU device: the device model's step launches none of
+    mujoco_warp's sensor stages (they had 6 launched kernels a step with the distance sensor's
+    probe) and one convex CCD launch (the gripper's cylinder-box pairs); our kernels launch 11
+    times a tick (control, 4 substep_begin, 4 pad_contacts, tick_finish, clock)."""
+    from pathlib import Path
+
+    out = tmp_path / "launches.json"
+    tool = Path(__file__).resolve().parents[1] / "tools" / "count_launches.py"
+    subprocess.run([sys.executable, str(tool), "--json", str(out)], check=True, capture_output=True)
+    r = json.loads(out.read_text())
+    step = r["mjw_step_kernels"]
+    assert not [k for k in step if "sensor" in k or "contact_match" in k or "contact_sort" in k], step
+    assert sum(v for k, v in step.items() if k.startswith("ccd_kernel")) == 1, step
+    ns = r["substeps"]
+    assert r["tick_ours"] == {"control_tick": 1, "substep_begin": ns, "pad_contacts": ns, "tick_finish": 1,
+                              "advance_clock": 1}, r["tick_ours"]

@@ -92,9 +92,10 @@ def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
     step: two kernel launches per substep for nothing), and every sensor, with the separation
     sensor's sensor-only probe geom: the snapshot kernels read what the CPU backend's sensors
     read straight from the step's kinematics and contacts (warp_kernels._snapshot_row,
-    pad_contacts, separation). mujoco_warp's sensor stages cost 14 launches a substep (counted on
-    warp's CPU device), and the distance sensor's mesh-box pair ran its convex CCD kernel (EPA while the cup rests) in
-    every world and substep."""
+    pad_contacts, separation). With the sensors, a mujoco_warp step launched 6 more kernels
+    (tools/count_launches.py: sensor stages, contact matching and sorting, and the distance
+    sensor's mesh-box pair in the convex CCD kernel, EPA while the cup rests, in every world and
+    substep)."""
     spec = mujoco.MjSpec.from_string(xml)
     for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
         spec.delete(g)
