@@ -10,7 +10,11 @@ call, all with ``--no-deps`` and no cache, so the peak is "what is installed so 
 A final plain ``pip install`` of the requirements checks that the result is consistent (it
 downloads nothing when the resolution was installed).
 
-Usage: pip_lowdisk.py [--optional LABEL] REQUIREMENT [REQUIREMENT ...]
+Usage: pip_lowdisk.py [--optional LABEL] [--skip NAME ...] REQUIREMENT [REQUIREMENT ...]
+
+``--skip NAME`` leaves a distribution of the resolution out (torch's triton, 1 GB, which only
+torch.compile uses); the consistency check is then ``pip check``, which may report only the
+skipped names as missing.
 
 With ``--optional LABEL`` a failure (e.g. no space left) is not fatal: every package this call
 installed is removed again, a line ``SKIPPED test extras LABEL: <reason>`` is printed, and the
@@ -59,10 +63,21 @@ def _free_gb() -> float:
     return shutil.disk_usage(sys.prefix).free / 2**30
 
 
-def install(reqs: list[str], new: list[str]) -> None:
-    """Install `reqs`; appends to `new` each distribution that was not installed before."""
+def _check_only_skipped_missing(skip: set[str]) -> None:
+    r = subprocess.run([sys.executable, "-m", "pip", "check"], capture_output=True, text=True)
+    bad = [ln for ln in r.stdout.splitlines()
+           if ln.strip() and not ln.startswith("No broken") and not any(f"requires {s}," in ln.lower() for s in skip)]
+    if bad:
+        raise RuntimeError("pip check: expected only the skipped " + ", ".join(sorted(skip)) + " missing; found: "
+                      + "; ".join(bad))
+
+
+def install(reqs: list[str], new: list[str], skip: set[str] | None = None) -> None:
+    """Install `reqs` without the distributions in `skip`; appends to `new` each distribution
+    that was not installed before."""
+    skip = skip or set()
     before = _installed()
-    todo = _resolution(reqs)
+    todo = [p for p in _resolution(reqs) if _norm(p) not in skip]
     large = [p for p in todo if p.lower().startswith(LARGE_PREFIXES)]
     small = [p for p in todo if p not in large]
     print(f"pip_lowdisk: {len(todo)} to install ({len(large)} large, one pip call each); "
@@ -70,22 +85,30 @@ def install(reqs: list[str], new: list[str]) -> None:
     for batch in [[p] for p in large] + ([small] if small else []):
         new.extend(p for p in batch if _norm(p) not in before)
         _pip(["install", "-q", "--no-deps", *batch])
-    _pip(["install", "-q", *reqs])  # consistency check; downloads nothing when complete
+    if skip:
+        _check_only_skipped_missing(skip)
+    else:
+        _pip(["install", "-q", *reqs])  # consistency check; downloads nothing when complete
 
 
 def main(argv: list[str]) -> int:
-    label = None
-    if argv[:1] == ["--optional"]:
-        label, argv = argv[1], argv[2:]
+    label, skip = None, set()
+    while argv[:1] in (["--optional"], ["--skip"]):
+        if argv[0] == "--optional":
+            label = argv[1]
+        else:
+            skip.add(_norm(argv[1]))
+        argv = argv[2:]
     if not argv:
         print(__doc__, file=sys.stderr)
         return 2
     new: list[str] = []
     try:
-        install(argv, new)
-    except (subprocess.CalledProcessError, OSError) as e:
+        install(argv, new, skip)
+    except (subprocess.CalledProcessError, OSError, RuntimeError) as e:
         if label is None or os.environ.get("GUIDEFETCH_REQUIRE_TEST_EXTRAS") == "1":
-            raise
+            print(f"pip_lowdisk: error: pip install {' '.join(argv)} failed ({e})", file=sys.stderr)
+            return 1
         if new:  # roll back what this call added, so the disk it took is free for the tests
             subprocess.run([sys.executable, "-m", "pip", "uninstall", "-q", "-y",
                             *[p.split("==")[0] for p in new]])

@@ -16,7 +16,8 @@ source .venv/bin/activate
 export PIP_NO_CACHE_DIR=1
 if [ "${GUIDEFETCH_SKIP_TEST_EXTRAS:-0}" != "1" ]; then
   python scripts/pip_lowdisk.py "warp-lang==1.19.0" "mujoco-warp==4.0.0" "mypy==2.4.1" "ray==2.60.0"
-  python scripts/pip_lowdisk.py --optional training \
+  # --skip triton: 1 GB that only torch.compile uses; the training code and its tests never call it
+  python scripts/pip_lowdisk.py --optional training --skip triton \
     "torch==2.15.0" "rsl-rl-lib==5.5.1" "tensordict==0.15.7"
 fi
 export RAY_USAGE_STATS_ENABLED=0
