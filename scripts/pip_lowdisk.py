@@ -10,14 +10,14 @@ call, all with ``--no-deps`` and no cache, so the peak is "what is installed so 
 A final plain ``pip install`` of the requirements checks that the result is consistent (it
 downloads nothing when the resolution was installed).
 
-Usage: pip_lowdisk.py [--optional LABEL] [--skip NAME ...] REQUIREMENT [REQUIREMENT ...]
+Usage: pip_lowdisk.py [--optional LABEL] [--skip NAME]... REQUIREMENT [REQUIREMENT ...]
 
 ``--skip NAME`` leaves a distribution of the resolution out (torch's triton, 1 GB, which only
 torch.compile uses); the consistency check is then ``pip check``, which may report only the
 skipped names as missing.
 
-With ``--optional LABEL`` a failure (e.g. no space left) is not fatal: every package this call
-installed is removed again, a line ``SKIPPED test extras LABEL: <reason>`` is printed, and the
+With ``--optional LABEL`` a failure (e.g. no space left) is not fatal: every distribution this
+call added is removed again (one it upgraded stays at the new version), a line ``SKIPPED test extras LABEL: <reason>`` is printed, and the
 exit status is 0, so the tests that need those packages skip (pytest.importorskip) instead of the
 whole run failing. Set GUIDEFETCH_REQUIRE_TEST_EXTRAS=1 to make such a failure fatal.
 """

@@ -33,4 +33,4 @@ if python -c "import mypy" 2>/dev/null; then
 else
   echo "mypy not installed (GUIDEFETCH_SKIP_TEST_EXTRAS=1): skipping the type check of the GPU path"
 fi
-python -m pytest -q -m "not gpu and not bench" "$@"
+python -m pytest -q -m "not gpu" "$@"

@@ -263,6 +263,34 @@ def test_resume_refuses_a_run_written_with_another_configuration(tmp_path):
     assert (tmp_path / "run" / "manifest.json").read_text() == before     # the refused resume wrote nothing
 
 
+def test_resume_refuses_another_llm_plan_source_and_accepts_a_legacy_manifest(tmp_path, monkeypatch):
+    """Online plans from another model, endpoint or attempt count must not join a run's records
+    (e.g. ./scripts/run.sh --endpoint ... after a default run into the same runs/paper-cpu)."""
+    from guidefetch.sim.runner import run_batch
+
+    for var in ("GUIDEFETCH_LLM_ENDPOINT", "GUIDEFETCH_LLM_MODEL", "GUIDEFETCH_LLM_API"):
+        monkeypatch.delenv(var, raising=False)
+    eps = [Episode("home", 0, "scripted", sh) for sh in ("sequential", "parallel")]
+    _fill_store_for(eps, tmp_path / "run")
+    run_batch(eps, tmp_path / "run", resume=True, progress=False)      # manifest: embedded, 3 attempts
+    man_path = tmp_path / "run" / "manifest.json"
+    assert json.loads(man_path.read_text())["config"]["llm"]["api"] == "embedded"
+    with pytest.raises(ConfigError, match=r"config\.llm\.max_attempts: 3 -> 1"):
+        run_batch(eps, tmp_path / "run", resume=True, progress=False, llm_config={"max_attempts": 1})
+    with pytest.raises(ConfigError, match=r"config\.llm\.api: 'embedded' -> 'ollama'"):
+        run_batch(eps, tmp_path / "run", resume=True, progress=False,
+                  llm_config={"endpoint": "http://localhost:11434", "api": "ollama", "model": "m"})
+    monkeypatch.setenv("GUIDEFETCH_LLM_ENDPOINT", "http://localhost:8000/v1")    # the environment counts too
+    monkeypatch.setenv("GUIDEFETCH_LLM_MODEL", "m")
+    with pytest.raises(ConfigError, match=r"config\.llm\.endpoint"):
+        run_batch(eps, tmp_path / "run", resume=True, progress=False)
+    # a manifest written before the plan source was recorded: resumable, the llm is not compared
+    man = json.loads(man_path.read_text())
+    del man["config"]["llm"]
+    man_path.write_text(json.dumps(man))
+    assert run_batch(eps, tmp_path / "run", resume=True, progress=False)["ran"] == 0
+
+
 def test_a_second_writer_of_the_same_run_is_refused(tmp_path):
     from guidefetch.sim.runner import run_batch, run_dir_lock
 

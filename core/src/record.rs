@@ -104,6 +104,10 @@ pub struct ConfigSection {
     pub gates: Map<String, Value>,
     pub controller: Map<String, Value>,
     pub sim: Map<String, Value>,
+    /// The run's LLM plan source (api, endpoint, model, attempts, token budget, decoding), the
+    /// same for every record of a run; absent in records written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub llm: Option<Map<String, Value>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

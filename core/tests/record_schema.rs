@@ -105,3 +105,19 @@ fn episode_id_must_match_key() {
     v["seed"] = json!(4);
     assert!(err(&v).contains("home-s04-online-parallel"));
 }
+
+#[test]
+fn config_llm_plan_source_is_optional_and_kept() {
+    // records written before the plan source was recorded have no config.llm; newer ones keep it
+    // verbatim, and any other new config key is still refused
+    let mut v = example();
+    v["config"]["llm"] = json!({"api": "embedded", "endpoint": null, "model": null, "max_attempts": 3});
+    let text = check_record(&v.to_string()).unwrap();
+    let back: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(back["config"]["llm"], v["config"]["llm"]);
+    let old: Value = serde_json::from_str(&check_record(&example().to_string()).unwrap()).unwrap();
+    assert!(old["config"].get("llm").is_none(), "absent stays absent: {}", old["config"]);
+    let mut v = example();
+    v["config"]["solver"] = json!({});
+    assert!(err(&v).contains("solver"), "{}", err(&v));
+}

@@ -95,3 +95,13 @@ class ClientConfig:
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
+
+    # what decides which plans come back; the other fields (timeouts, retries, threads, context
+    # size) only decide how patiently they are asked for
+    PLAN_SOURCE_FIELDS = ("api", "endpoint", "model", "max_attempts", "max_tokens", "max_tokens_limit",
+                          "temperature", "sampling_seed", "use_schema")
+
+    def plan_source(self) -> dict:
+        """The fields that decide the online plans: part of a run's configuration, so a run's
+        records never mix plans from two models or two decoding settings (``--resume`` checks it)."""
+        return {k: getattr(self, k) for k in self.PLAN_SOURCE_FIELDS}

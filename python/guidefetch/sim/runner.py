@@ -133,7 +133,10 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
         controller = controller or ControllerConfig()
         gates = json.loads(_core.gate_config_json()) | (gate_overrides or {})
         version = code_version()
-        config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config()}
+        from guidefetch.llm.config import ClientConfig
+
+        llm = ClientConfig.resolve(**(llm_config or {})).plan_source()
+        config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config(), "llm": llm}
         if store.path.exists():
             _check_resume_manifest(out, backend, config)
         write_json_atomic(out / "manifest.json", {
@@ -196,7 +199,8 @@ def _config_diffs(old, new, prefix: str = "") -> list[str]:
 
 def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
     """A run's records must share one backend and one configuration: refuse to resume a run
-    written with others (every gate threshold, controller and sim constant is compared)."""
+    written with others (every gate threshold, controller and sim constant, and the LLM plan
+    source: api, endpoint, model, attempts, token budget and decoding, is compared)."""
     path = out / "manifest.json"
     if not path.exists():
         return
@@ -206,8 +210,11 @@ def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
         return                      # unreadable manifest: the records themselves carry their config
     if not isinstance(old, dict) or "backend" not in old or "config" not in old:
         return                      # not a run manifest of this schema: nothing to compare against
+    new_cfg = dict(config)
+    if isinstance(old.get("config"), dict) and "llm" not in old["config"]:
+        new_cfg.pop("llm", None)    # a manifest from before the plan source was recorded
     diffs = _config_diffs({"backend": old.get("backend"), "config": old.get("config")},
-                          json.loads(json.dumps({"backend": backend, "config": config})))
+                          json.loads(json.dumps({"backend": backend, "config": new_cfg})))
     if diffs:
         shown = "; ".join(diffs[:5]) + (f"; ... {len(diffs) - 5} more" if len(diffs) > 5 else "")
         raise ConfigError(f"--resume: {path} was written with a different backend/configuration ({shown}); "
