@@ -67,6 +67,17 @@ def test_table1_denominators_and_case_view(frame, tmp_path):
     t = tables.table1(frame)
     agree = t.frame.filter(pl.col("scope") == "pairs").row(0, named=True)
     assert (agree["k"], agree["n"], agree["plan_invalid"]) == (176, 180, 4)
+    first = t.frame.filter(pl.col("scope") == "plans").row(0, named=True)
+    assert (first["k"], first["n"]) == (176, 180)      # the synthetic plans are asked once each
+    assert "176/180 valid on the first request" in t.display.to_dicts()[1]["Result"]
+    # a plan accepted only after a re-ask is valid, but not on the first request
+    asked_twice = frame.with_columns(
+        pl.when((pl.col("provenance") == "online") & pl.col("plan.validation.accepted") & (pl.col("seed") < 3))
+        .then(2).otherwise(pl.col("llm.n_attempts")).alias("llm.n_attempts"))
+    t2 = tables.table1(asked_twice).frame
+    n_re = asked_twice.filter((pl.col("llm.n_attempts") == 2)).height
+    assert n_re > 0 and t2.filter(pl.col("scope") == "plans")["k"][0] == 176 - n_re
+    assert t2.filter(pl.col("scope") == "pairs")["k"][0] == 176   # agreement counts any accepted attempt
     rows = t.frame.filter(pl.col("scope") == "episodes")
     assert rows["n"].to_list() == [90, 90, 90, 90] and rows["plan_invalid"].sum() == 4
     lo, hi = stats.wilson_interval(rows["k"][0], 90)

@@ -536,6 +536,25 @@ def test_online_run_with_unusable_answers_records_plan_invalid(tmp_path):
     assert [a["outcome"] for a in rec["llm"]["attempts"]] == ["rejected"] * 3
 
 
+def test_reproduce_no_schema_sends_no_schema_and_records_it(tmp_path, capsys):
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from fake_llm_server import FakeLLMServer
+    from guidefetch.cli import main
+
+    with FakeLLMServer({"content": "I cannot plan that."}) as srv:
+        rc = main(["reproduce", "--scenes", "home", "--seeds", "1", "--schedules", "parallel", "--provenance",
+                   "online", "--endpoint", srv.openai_url, "--model", "fake", "--llm-max-attempts", "1",
+                   "--no-schema", "--no-progress", "--out", str(tmp_path / "run")])
+    assert rc == 0
+    assert [("response_format" in r["body"]) for r in srv.requests] == [False]
+    (rec,) = RecordStore(tmp_path / "run").read()
+    assert rec["config"]["llm"] | {"endpoint": None} == {
+        "api": "openai", "endpoint": None, "model": "fake", "max_attempts": 1, "max_tokens": 512,
+        "max_tokens_limit": 2048, "temperature": 0.0, "sampling_seed": 0, "use_schema": False}
+
+
 def test_full_disk_through_the_cli_is_exit_1_with_a_clear_message(tmp_path, monkeypatch, capsys):
     from guidefetch.cli import main
 

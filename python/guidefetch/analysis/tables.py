@@ -135,6 +135,12 @@ def table1(df: pl.DataFrame) -> Table:
         rows.append({"evaluation": "Normalized-plan agreement", "provenance": "online", "scope": "pairs",
                      "plan_invalid": int((paired.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
                      **_wilson_cols(k, paired.height)})
+        # the paper's "pass all checks on the first request": accepted with no re-ask
+        first = online.filter(pl.col("plan.validation.accepted").fill_null(False)
+                              & (pl.col("llm.n_attempts") == 1))
+        rows.append({"evaluation": "First-request validity", "provenance": "online", "scope": "plans",
+                     "plan_invalid": int((online.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
+                     **_wilson_cols(first.height, online.height)})
     for sched in SCHEDULE_ORDER:
         part = df.filter(pl.col("schedule") == sched)
         label = f"{sched.capitalize()} success"
@@ -164,6 +170,8 @@ def table1(df: pl.DataFrame) -> Table:
     for r in frame.iter_rows(named=True):
         if r["scope"] == "pairs":
             result = f"{r['k']}/{r['n']} matched"
+        elif r["scope"] == "plans":
+            result = f"{r['k']}/{r['n']} valid on the first request"
         elif r["k"] is None:
             result = f"not collapsed: {r['cases_differ']} of {r['n']} cases differ between provenances"
         else:

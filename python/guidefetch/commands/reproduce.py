@@ -22,6 +22,9 @@ def add_parser(sub) -> None:
     p.add_argument("--api", default=None, choices=["openai", "ollama"])
     p.add_argument("--llm-max-attempts", type=int, default=None,
                    help="attempts per online plan (rejected answers are re-asked with the messages; default 3)")
+    p.add_argument("--no-schema", action="store_true",
+                   help="online plans without the JSON-schema constrained output (prompt-only, as the paper "
+                        "describes); default: the schema is sent (a grammar for the embedded model)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
@@ -39,6 +42,8 @@ def run(args) -> int:
         raise ConfigError(f"--gates: expected a JSON object; found {args.gates!r} ({e})") from None
     llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api),
                              ("max_attempts", args.llm_max_attempts)) if v}
+    if args.no_schema:
+        llm["use_schema"] = False
     from guidefetch.sim.controllers import ControllerConfig
 
     kw = {"nthread": args.threads} if args.backend == "cpu" else {}
