@@ -218,7 +218,8 @@ def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
     if diffs:
         shown = "; ".join(diffs[:5]) + (f"; ... {len(diffs) - 5} more" if len(diffs) > 5 else "")
         raise ConfigError(f"--resume: {path} was written with a different backend/configuration ({shown}); "
-                          "records of one run must share one configuration: choose a new --out")
+                          "records of one run must share one configuration: choose a new --out "
+                          "(for scripts/run.sh: GUIDEFETCH_OUT=runs/NAME)")
 
 
 def _simulate(eps, plans, perts, store, config, gates, controller, backend_name, version, progress, backend_kw):
