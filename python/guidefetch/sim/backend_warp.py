@@ -157,8 +157,9 @@ def shared_mission_model(scenes, jacobian: str = "auto") -> tuple[mujoco.MjModel
 
 def set_device_options(m, mjw, iterations: int, box_box: str) -> None:
     """The warp backend's solver, collider and sensor settings on a mujoco_warp ``Model``:
-    - sensors off (the backend's device model has none; the snapshot kernels read the
-      kinematics; the per-scene layout bench keeps its physics like for like);
+    - sensors off: the device model has none, and with the flag mujoco_warp skips its sensor
+      stages on the host too (tools/count_launches.py: 419 wp.launch calls a tick instead of 455,
+      the same 331 launched);
     - the float32 Newton iteration cap (constants.WARP_SOLVER_ITERATIONS says why); hits are
       counted per world in d.overflow (``solver_cap_hits``), not printed from the kernel;
     - the box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
