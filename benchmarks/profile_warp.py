@@ -30,11 +30,11 @@ import numpy as np
 
 
 def parse_variant(v: str) -> tuple[dict, dict, dict]:
-    """``base`` or ``;``-joined overrides: ``iter=N`` / ``jac=dense`` / ``boxbox=ccd`` / ``ncon=N`` /
+    """``base`` or ``;``-joined overrides: ``iter=N`` / ``jac=dense`` / ``boxbox=ccd`` / ``park=DZ`` / ``ncon=N`` /
     ``njmax=N`` (constructor), ``tol=x`` / ``lstol=x`` (m.opt arrays), and the diagnostics
     ``nocollide=GEOM`` / ``ccdit=N`` / ``multiccd=off`` (applied by :func:`profile`). Returns
     (constructor keywords, m.opt values, diagnostics)."""
-    kw: dict[str, int | str] = {}
+    kw: dict[str, int | str | float] = {}
     opt: dict[str, float] = {}
     diag: dict[str, str] = {}
     if v == "base":
@@ -47,6 +47,8 @@ def parse_variant(v: str) -> tuple[dict, dict, dict]:
             kw["jacobian"] = x
         elif k == "boxbox":
             kw["box_box"] = x
+        elif k == "park":
+            kw["park_dz_m"] = float(x)
         elif k in ("ncon", "njmax"):
             kw[{"ncon": "nconmax", "njmax": "njmax"}[k]] = int(x)
         elif k in ("ccdit", "multiccd", "nocollide"):
@@ -115,7 +117,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
         getattr(be.m.opt, k).fill_(x)
     ov = {**kw, **opt, **{"diag_" + k: x for k, x in diag.items()},
           "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
-          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box}
+          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box, "effective_park_dz_m": be.park_dz_m}
     be.set_executor_config(gates)
     ids = [registry_ids(e.scene) for e in eps]
     ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
@@ -151,6 +153,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
         e = time.perf_counter()
         for k, v in (("pack", b - a), ("launch", c - b), ("wait", d - c), ("exec", e - d), ("tick", e - a)):
             split[k].append(v)
+        split["active"].append(float(commands["active"].sum()))
         ticks += 1
         if ticks % niter_every == 0:
             ni = be.d.solver_niter.numpy()
@@ -165,7 +168,17 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             phys_log.append({"tick": ticks, "phys_s": be.physics_step_latency_s(10)})
     loop_s = time.perf_counter() - t_loop
     arr = {k: np.array(v) for k, v in split.items()}
+    act = arr.pop("active", np.zeros(0))
+    # tick time by how much of the batch is still running (finished worlds are frozen/parked)
+    by_active = {}
+    for lo, hi in ((0.5, 1.01), (1 / 6 + 1e-9, 0.5), (0.0, 1 / 6 + 1e-9)):
+        sel = (act > lo * n) & (act <= hi * n)
+        if sel.any():
+            by_active[f"{lo:.2f}-{min(hi, 1.0):.2f}"] = {"ticks": int(sel.sum()),
+                                                       "median_us": float(np.median(arr["tick"][sel]) * 1e6),
+                                                       "sum_s": float(arr["tick"][sel].sum())}
     out |= {"ticks": ticks, "loop_s": loop_s, "done": bool(ex.done()),
+            "tick_by_active_fraction": by_active,
             "split_median_us": {k: float(np.median(v) * 1e6) for k, v in arr.items()},
             "split_mean_us": {k: float(np.mean(v) * 1e6) for k, v in arr.items()},
             "tick_p90_us": float(np.percentile(arr["tick"], 90) * 1e6),
@@ -228,7 +241,7 @@ def main() -> int:
         allres.append(r)
         (out / "profile.json").write_text(json.dumps(allres, indent=1, default=str))
         short = {k: r.get(k) for k in ("variant", "ticks", "loop_s", "phys_standing_s", "phys_mission_mean_s",
-                                       "split_median_us", "niter_max_hist", "success", "first_failed_gates",
+                                       "split_median_us", "tick_by_active_fraction", "niter_max_hist", "success", "first_failed_gates",
                                        "compile_s", "error")}
         print(json.dumps(short, default=str), flush=True)
         for k in r.get("kernels", [])[:1]:

@@ -353,6 +353,43 @@ def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
     assert np.abs(q - q[0]).max() < 1e-6, "the finished world's state drifted"
 
 
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_finished_world_is_parked_out_of_contact_and_nothing_observable_changes():
+    """World 1 finishes at tick 4 with its cup resting on the support (contacts). Parked (the
+    default), it makes no contact afterwards, so it costs the batch no collision or solver work;
+    unparked (``park_dz_m=0``) it keeps them. Every snapshot row of both worlds is the same either
+    way: parking changes nothing the executor sees."""
+    from guidefetch import _core
+    from guidefetch.sim import controllers as K
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.perturb import perturbation
+
+    ws = [WorldSpec("home", "parallel", perturbation("home", 0)),
+          WorldSpec("supermarket", "parallel", perturbation("supermarket", 1))]
+    gates = json.loads(_core.gate_config_json())
+    rows, contacts, cup_z = {}, {}, {}
+    for dz in (0.0, None):
+        wb = WarpBackend(ws, device="cpu", park_dz_m=dz)
+        wb.set_executor_config(gates)
+        wb.stabilize()
+        rows[dz], contacts[dz], cup_z[dz] = [], [], []
+        for t in range(8):
+            cmd = {"mode": np.tile(np.array([[K.NAVIGATE, K.NAVIGATE]], np.int32), (2, 1)),
+                   "route": np.zeros((2, 2), np.int32), "mode_elapsed_s": np.full((2, 2), t * wb.dt_s * wb.nsub),
+                   "active": np.array([True, t < 4]), "sync_object": np.array([False, False])}
+            rows[dz].append(wb.tick(cmd).copy())
+            nacon = int(wb.d.nacon.numpy()[0])
+            contacts[dz].append(int(np.count_nonzero(wb.d.contact.worldid.numpy()[:nacon] == 1)))
+            cup_z[dz].append(float(wb.d.qpos.numpy()[1, wb.ix.obj_qadr + 2]))
+        park = wb.park_dz_m
+    assert park > 0, "parking is the default"
+    np.testing.assert_array_equal(np.stack(rows[None]), np.stack(rows[0.0]))
+    assert min(contacts[0.0]) > 0 and min(contacts[None][:4]) > 0, contacts   # the cup rests on the support
+    assert contacts[None][4:] == [0] * 4, f"the parked world still made contacts: {contacts[None]}"
+    assert abs(cup_z[None][5] - cup_z[0.0][5] - 2 * park) < 0.05, (cup_z[None][5], cup_z[0.0][5])
+
+
 def _size(scene: str):
     import mujoco
 

@@ -119,6 +119,7 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         out["solver_iterations_cap"] = be.solver_iterations
         out["jacobian"], out["nconmax"], out["njmax"] = be.jacobian, be.nconmax, be.njmax
         out["box_box"] = be.box_box
+        out["park_dz_m"] = be.park_dz_m
         out["solver_niter_max"] = int(np.max(niter))
         out["nacon"] = int(be.d.nacon.numpy()[0])
     out["keyframes_s"] = getattr(be, "keyframes_s", None)

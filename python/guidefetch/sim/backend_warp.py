@@ -24,8 +24,10 @@ One control tick (``tick``)::
 The device model carries no sensors (:func:`_strip_visual`): the snapshot rows read what the CPU
 backend's sensors read from the step's kinematics and contacts, and compute the separation.
 
-Finished worlds (``active`` False) are held at their final state by ``substep_begin`` and skipped
-by every controller/snapshot kernel; their rows repeat the last values (as on the CPU).
+Finished worlds (``active`` False) are held at their final state by ``substep_begin``, parked
+out of contact (robots ``constants.WARP_PARK_DZ_M`` up, the cup twice that) so they cost the
+batch no collision or solver work, and skipped by every controller/snapshot kernel; their rows
+repeat the last values (as on the CPU, which stops stepping them).
 Sequential worlds park the guider far outside the scene (its geoms never collide in mission
 models). Grasp keyframes are solved once after stabilization with C MuJoCo (as the CPU backend
 does) from the settled device state and uploaded.
@@ -237,9 +239,11 @@ class WarpBackend:
     def __init__(self, worlds: list[WorldSpec], controller: K.ControllerConfig | None = None,
                  gait: str | None = None, device: str | None = None, use_graph: bool | None = None,
                  solver_iterations: int | None = None, jacobian: str | None = None,
-                 nconmax: int | None = None, njmax: int | None = None, box_box: str | None = None):
-        """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` / ``box_box`` override
-        constants.WARP_* (benchmarks and profiles only: run records carry the constants)."""
+                 nconmax: int | None = None, njmax: int | None = None, box_box: str | None = None,
+                 park_dz_m: float | None = None):
+        """``solver_iterations`` / ``jacobian`` / ``nconmax`` / ``njmax`` / ``box_box`` /
+        ``park_dz_m`` override constants.WARP_* (benchmarks and profiles only: run records carry
+        the constants)."""
         gait = gait or (controller.gait if controller else "scripted")
         if gait != "scripted":
             raise ConfigError(f"backend warp: gait {gait!r} is not implemented as a kernel; expected 'scripted' "
@@ -300,6 +304,9 @@ class WarpBackend:
                 getattr(self.m, f).assign(self.model_fields[f].astype(np.float32))
             self.solver_iterations = int(solver_iterations or C.WARP_SOLVER_ITERATIONS)
             self.box_box = box_box or C.WARP_BOX_BOX
+            self.park_dz_m = float(C.WARP_PARK_DZ_M if park_dz_m is None else park_dz_m)
+            if self.park_dz_m < 0.0:
+                raise ConfigError(f"backend warp: park_dz_m expected >= 0 (0 = no parking); found {self.park_dz_m}")
             set_device_options(self.m, mjw, self.solver_iterations, self.box_box)
             self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
             self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
@@ -445,6 +452,8 @@ class WarpBackend:
         p[WK.P_CLOSED_M] = C.GRIPPER_CLOSED_M - self.grasp_cfg.close_overshoot_m
         p[WK.P_FAULT_OPEN] = float(bool(getattr(cfg, "fault_gripper_never_closes", False)))
         p[WK.P_SEP_CUTOFF] = SEPARATION_CUTOFF_M
+        p[WK.P_PARK_DZ] = self.park_dz_m
+        p[WK.P_OBJ_QADR] = self.ix.obj_qadr
         return p
 
     def set_executor_config(self, gate_cfg: dict) -> None:

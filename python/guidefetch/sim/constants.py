@@ -48,6 +48,13 @@ WARP_NJMAX_PER_WORLD = int(os.environ.get("GUIDEFETCH_WARP_NJMAX", "256"))
 # on the CPU the separation sensor (object_base_probe, a mesh, against the support) keeps its
 # distance; the warp device model has no sensors and computes the separation in a kernel.
 WARP_BOX_BOX = os.environ.get("GUIDEFETCH_WARP_BOX_BOX", "primitive")
+# Finished worlds on the warp backend are parked out of contact: both robot roots this far above
+# their final poses and the cup twice as far, re-applied every substep while their state is held
+# (warp_kernels._apply_roots). One batched step runs collision and the solver for every world, and
+# a finished world frozen mid-grasp (or with its cup on the seat or floor) kept its contacts and
+# Newton iterations; the CPU backend simply stops stepping it. A finished world's snapshot rows
+# repeat its last active row, so nothing observable changes. 0 disables parking (A/B profiles).
+WARP_PARK_DZ_M = float(os.environ.get("GUIDEFETCH_WARP_PARK_DZ_M", "100.0"))
 # (the GUIDEFETCH_WARP_* variables exist for benchmarks/profile_warp.py; run records carry
 # the values in effect, as every constant here)
 

@@ -45,8 +45,8 @@ K_STOW, K_STAGE, K_PREGRASP, K_GRASP, K_LIFT = range(5)
 # controller parameters ``par`` (float64) -- WarpBackend._params writes them in this order
 (P_SPEED0, P_SPEED1, P_BLEND, P_YAWRATE, P_TURNTOL, P_DT, P_ROOTZ0, P_ROOTZ1, P_STRIDE, P_THIGH_AMP,
  P_CALF_AMP, P_STAGE_S, P_APPROACH_S, P_LIFT_S, P_CLOSE_S, P_OPEN_M, P_CLOSED_M, P_FAULT_OPEN,
- P_SEP_CUTOFF) = range(19)
-NPAR = 19
+ P_SEP_CUTOFF, P_PARK_DZ, P_OBJ_QADR) = range(21)
+NPAR = 21
 
 # snapshot columns (guidefetch._core.SNAPSHOT_FIELDS; asserted against it in backend_warp)
 F_TIME, F_GX, F_GY, F_FX, F_FY, F_GPROG, F_FPROG, F_PADL, F_PADR = range(9)
@@ -424,8 +424,12 @@ def box_box_distance(ca: wp.vec3d, Ra: wp.mat33d, ha: wp.vec3d,
 def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
                  mocap_id: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
                  qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-                 mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat]):
-    """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest."""
+                 mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat], par: wp.array[wp.float64]):
+    """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest, parked out of
+    contact (``P_PARK_DZ`` > 0): both robot roots ``dz`` and the cup ``2 dz`` above their final
+    poses, so a finished world makes no contacts and costs its batch no collision or solver work
+    (the CPU backend does not step finished worlds at all). Nothing reads a finished world's
+    physics state: its snapshot rows repeat its last active row."""
     if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
         for rb in range(2):
             b = rb * 7
@@ -439,6 +443,14 @@ def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.arra
             qpos[w, j] = frozen_qpos[w, j]
         for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
             qvel[w, j] = wp.float32(0.0)
+        dz = par[P_PARK_DZ]
+        if dz > wp.float64(0.0):
+            oz = int(par[P_OBJ_QADR]) + 2
+            qpos[w, oz] = frozen_qpos[w, oz] + wp.float32(wp.float64(2.0) * dz)
+            for rb in range(2):
+                mid = mocap_id[rb]
+                p = mocap_pos[w, mid]
+                mocap_pos[w, mid] = wp.vec3(p[0], p[1], wp.float32(par[P_ROOTZ0 + rb] + dz))
 
 
 @wp.func
@@ -578,7 +590,7 @@ def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64]
     if k > 0:
         _snapshot_row(w, k - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
                       progress, clock, par, snap)
-    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat)
+    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat, par)
 
 
 @wp.kernel
