@@ -540,6 +540,20 @@ def test_bench_paper_cycle_covers_the_paper_set_and_wraps():
     assert {e.scene for e in eps[:3]} == {"home", "supermarket", "hospital"}
 
 
+def test_bench_row_reports_end_to_end_less_compile():
+    """The bench's one-line summary carries the warm end-to-end figure (``e2e_warm_s``: end to end
+    less the backend's kernel compile/load), the number the issue's wall-time goal is read on."""
+    from guidefetch.commands.bench import format_row
+
+    r = {"backend": "warp", "worlds": 360, "physics_step_latency_s": 480.5e-6, "world_steps_per_s": 749e3,
+         "harness_overhead_per_tick_s": 1.45e-3, "executor_per_tick_s": 29e-6, "loop_s": 54.46, "e2e_s": 84.93,
+         "e2e_warm_s": 58.39, "physics_floor_s": 31.01, "loop_over_floor": 1.756, "e2e_over_floor": 2.739,
+         "success": 360, "episodes": 360}
+    line = format_row(r)
+    assert "e2e    84.9 s (warm 58.4 s)" in line, line
+    assert "loop    54.5 s" in line and "success 360/360" in line, line
+
+
 def test_bench_rejects_bad_worlds():
     r = subprocess.run([sys.executable, "-m", "guidefetch.cli", "bench", "--worlds", "0"], capture_output=True,
                        text=True, timeout=120)

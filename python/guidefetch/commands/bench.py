@@ -158,7 +158,9 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
     floor_s = longest_steps * lat
     phys_tick_s = be.nsub * lat
     out |= {
-        "ticks": ticks, "loop_s": loop_s, "e2e_s": e2e_s, "longest_episode_steps": longest_steps,
+        "ticks": ticks, "loop_s": loop_s, "e2e_s": e2e_s,
+        # end to end less the kernel compile/load of this backend (stabilize's and any in the loop)
+        "e2e_warm_s": e2e_s - float(out["compile_s_after_loop"] or 0.0), "longest_episode_steps": longest_steps,
         "physics_floor_s": floor_s, "loop_over_floor": loop_s / floor_s, "e2e_over_floor": e2e_s / floor_s,
         "harness_overhead_per_tick_s": loop_s / ticks - phys_tick_s,
         "executor_per_tick_s": t_ex / ticks, "backend_tick_s": t_be / ticks,
@@ -187,7 +189,8 @@ def format_row(r: dict) -> str:
          f"{r['world_steps_per_s'] / 1e6:6.3f} M world-steps/s")
     if "loop_s" in r:
         s += (f"  overhead/tick {r['harness_overhead_per_tick_s'] * 1e6:8.1f} us (executor "
-              f"{r['executor_per_tick_s'] * 1e6:.0f} us)  loop {r['loop_s']:7.1f} s  e2e {r['e2e_s']:7.1f} s  "
+              f"{r['executor_per_tick_s'] * 1e6:.0f} us)  loop {r['loop_s']:7.1f} s  e2e {r['e2e_s']:7.1f} s "
+              f"(warm {r['e2e_warm_s']:.1f} s)  "
               f"floor {r['physics_floor_s']:7.1f} s  loop/floor {r['loop_over_floor']:.3f}  e2e/floor "
               f"{r['e2e_over_floor']:.3f}  success {r['success']}/{r['episodes']}")
     if "physics_floor_mission_s" in r:
