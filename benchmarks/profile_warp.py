@@ -132,6 +132,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     snap = be.tick(commands)
     commands = ex.step(snap)
     split = defaultdict(list)
+    active_log: list[int] = []          # worlds still running, per timed tick (aligned with split)
     niter_log, phys_log, kb = [], [], []
     ticks = 1
     t_loop = time.perf_counter()
@@ -153,7 +154,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
         e = time.perf_counter()
         for k, v in (("pack", b - a), ("launch", c - b), ("wait", d - c), ("exec", e - d), ("tick", e - a)):
             split[k].append(v)
-        split["active"].append(float(commands["active"].sum()))
+        active_log.append(int(commands["active"].sum()))
         ticks += 1
         if ticks % niter_every == 0:
             ni = be.d.solver_niter.numpy()
@@ -168,15 +169,16 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             phys_log.append({"tick": ticks, "phys_s": be.physics_step_latency_s(10)})
     loop_s = time.perf_counter() - t_loop
     arr = {k: np.array(v) for k, v in split.items()}
-    act = arr.pop("active", np.zeros(0))
-    # tick time by how much of the batch is still running (finished worlds are frozen/parked)
+    # tick time by the fraction of the batch still running (finished worlds are frozen/parked):
+    # (1/2, 1], (1/6, 1/2], [0, 1/6]
+    frac = np.array(active_log) / n
     by_active = {}
-    for lo, hi in ((0.5, 1.01), (1 / 6 + 1e-9, 0.5), (0.0, 1 / 6 + 1e-9)):
-        sel = (act > lo * n) & (act <= hi * n)
+    for lo, hi, sel in ((0.5, 1.0, frac > 0.5), (1 / 6, 0.5, (frac > 1 / 6) & (frac <= 0.5)),
+                        (0.0, 1 / 6, frac <= 1 / 6)):
         if sel.any():
-            by_active[f"{lo:.2f}-{min(hi, 1.0):.2f}"] = {"ticks": int(sel.sum()),
-                                                       "median_us": float(np.median(arr["tick"][sel]) * 1e6),
-                                                       "sum_s": float(arr["tick"][sel].sum())}
+            by_active[f"{lo:.2f}-{hi:.2f}"] = {"ticks": int(sel.sum()),
+                                               "median_us": float(np.median(arr["tick"][sel]) * 1e6),
+                                               "sum_s": float(arr["tick"][sel].sum())}
     out |= {"ticks": ticks, "loop_s": loop_s, "done": bool(ex.done()),
             "tick_by_active_fraction": by_active,
             "split_median_us": {k: float(np.median(v) * 1e6) for k, v in arr.items()},

@@ -640,7 +640,8 @@ class WarpBackend:
 
     def separation_m(self) -> np.ndarray:
         """``(nworld,)`` separation from the device's current geom poses (what the next snapshot row
-        of a world at rest would read; tests and diagnostics)."""
+        of a world at rest would read; tests and diagnostics). A finished world is parked out of
+        contact, so its value is the parked cup's, not its final one."""
         wp = self.wp
         out = wp.zeros(self.nworld, dtype=wp.float64, device=self.device)
         wp.launch(self.WK.separation_now, dim=self.nworld, device=self.device,
