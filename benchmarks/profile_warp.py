@@ -9,6 +9,8 @@ batch of ``--worlds`` worlds:
   wait (device), executor step
 - every ``--niter-every`` ticks: solver iterations (max/mean over worlds), contacts, constraints
 - once or twice, an eager tick under ``wp.timing_begin``: GPU time per kernel, summed by name
+- every ``--attr-every`` ticks (0: never): the tick's device time split in situ into the harness's
+  own graph and the physics (:class:`TickAttribution`)
 
 Variants: ``base`` (the constants), ``iter=100``, ``jac=dense``, ``iter=4;jac=dense`` ... (see
 :func:`parse_variant`).
@@ -80,7 +82,120 @@ def kernel_breakdown(be, commands) -> dict:
             "top": [{"name": k, "ms": ms, "count": c} for k, ms, c in rows[:40]]}
 
 
-def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: int, kb_ticks: set) -> dict:
+def _device_arrays(be) -> list:
+    """Every warp array a tick can write: the backend's own (controller state, snapshot and
+    command buffers, pinned host ones included) and mujoco_warp Data's, nested structs (contacts,
+    constraints) included. The model is read-only and left out."""
+    import dataclasses
+
+    wp = be.wp
+    out: list = []
+    seen: set[int] = set()
+
+    def take(v) -> None:
+        if isinstance(v, wp.array) and id(v) not in seen and v.size > 0:
+            seen.add(id(v))
+            out.append(v)
+
+    def visit(obj, depth: int) -> None:
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name, None)
+            if dataclasses.is_dataclass(v) and not isinstance(v, type) and depth < 2:
+                visit(v, depth + 1)
+            else:
+                take(v)
+    visit(be.d, 0)
+    for v in vars(be).values():
+        take(v)
+    return out
+
+
+class TickAttribution:
+    """In-situ split of one tick's device time, on the mission's own states and with the
+    controllers running (the ``phys_mission`` samples replay 4 physics steps with the arm's
+    targets frozen at the last tick's). At a sampled tick, from the same saved state:
+
+    - ``harness``: the tick graph without the ``mjw.step`` calls -- command copy, controllers,
+      snapshot and contact-flag kernels, clock, both D2H copies (``_launch_tick(physics=False)``);
+    - ``phys``: the 4-step physics graph alone (controls as the last tick left them);
+    - ``full``: the real tick graph; the mission goes on from its result.
+
+    Each is one graph launch bracketed by CUDA timing events on the launch stream (device time,
+    the host's launch and synchronize left out), plus the host wall of launch + synchronize.
+    The state is restored from a full copy before ``phys`` and before ``full``, so the mission
+    is the one that runs without sampling."""
+
+    def __init__(self, be):
+        self.be = be
+        self.wp = be.wp
+        self.arrays = _device_arrays(be)
+        self.nbytes = int(sum(a.capacity for a in self.arrays))
+        self.graph_h = None
+        self.samples: list[dict] = []
+
+    def _save(self) -> list:
+        return [self.wp.clone(a) for a in self.arrays]
+
+    def _restore(self, saved: list) -> None:
+        for dst, src in zip(self.arrays, saved):
+            self.wp.copy(dst, src)
+        self.wp.synchronize_device(self.be.device)
+
+    def _timed(self, launch) -> tuple[float, float]:
+        wp, dev = self.wp, self.be.device
+        wp.synchronize_device(dev)
+        if not self.be.use_graph:           # warp's CPU device (tests): wall time only
+            t0 = time.perf_counter()
+            launch()
+            wp.synchronize_device(dev)
+            w = time.perf_counter() - t0
+            return w, w
+        e0, e1 = wp.Event(dev, enable_timing=True), wp.Event(dev, enable_timing=True)
+        t0 = time.perf_counter()
+        wp.record_event(e0)
+        launch()
+        wp.record_event(e1)
+        wp.synchronize_device(dev)
+        wall = time.perf_counter() - t0
+        return wp.get_event_elapsed_time(e0, e1) * 1e-3, wall
+
+    def sample(self, tick: int, commands) -> None:
+        """Time the three graphs at this tick; leaves the backend exactly as ``be.tick`` would
+        (the caller then runs ``be._finish_tick``)."""
+        be, wp = self.be, self.wp
+        be._pack_commands(commands)
+        with wp.ScopedDevice(be.device):
+            saved = self._save()
+            if be.use_graph and self.graph_h is None:
+                self.graph_h = be._capture(lambda: be._launch_tick(physics=False))   # runs it once eagerly
+                self._restore(saved)
+            if be.use_graph:
+                h, hw = self._timed(lambda: wp.capture_launch(self.graph_h))
+            else:
+                h, hw = self._timed(lambda: be._launch_tick(physics=False))
+            self._restore(saved)
+            p, pw = self._timed(lambda: be._run("phys"))
+            self._restore(saved)
+            f, fw = self._timed(lambda: be._run("tick"))
+        self.samples.append({"tick": tick, "active": int(commands["active"].sum()), "harness_s": h, "phys_s": p,
+                             "full_s": f, "harness_wall_s": hw, "phys_wall_s": pw, "full_wall_s": fw})
+
+    def summary(self, nsub: int) -> dict:
+        if not self.samples:
+            return {}
+        col = {k: np.array([s[k] for s in self.samples]) for k in self.samples[0] if k.endswith("_s")}
+        med = {k[:-2] + "_median_us": float(np.median(v) * 1e6) for k, v in col.items()}
+        mean = {k[:-2] + "_mean_us": float(np.mean(v) * 1e6) for k, v in col.items()}
+        insitu = col["full_s"] - col["harness_s"]
+        return {"samples": len(self.samples), "saved_state_mb": self.nbytes / 2**20, **med, **mean,
+                "phys_in_situ_step_mean_us": float(np.mean(insitu) / nsub * 1e6),
+                "phys_in_situ_step_median_us": float(np.median(insitu) / nsub * 1e6),
+                "phys_replay_step_mean_us": float(np.mean(col["phys_s"]) / nsub * 1e6),
+                "rows": self.samples}
+
+
+def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: int, kb_ticks: set,
+            attr_every: int = 0) -> dict:
     from guidefetch import _core
     from guidefetch.commands.bench import _plans, paper_cycle
     from guidefetch.sim.backend import WorldSpec
@@ -134,12 +249,22 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     split = defaultdict(list)
     active_log: list[int] = []          # worlds still running, per timed tick (aligned with split)
     niter_log, phys_log, kb = [], [], []
+    attr = TickAttribution(be) if attr_every > 0 else None
+    attr_s = 0.0                        # wall spent in attribution samples (not in the loop's tick split)
     ticks = 1
     t_loop = time.perf_counter()
     while not ex.done() and (max_ticks <= 0 or ticks < max_ticks):
         if ticks in kb_ticks:
             kb.append({"tick": ticks, "active": int(commands["active"].sum()), **kernel_breakdown(be, commands)})
             commands = ex.step(be._snap_np)
+            ticks += 1
+            continue
+        if attr is not None and ticks % attr_every == 0:
+            a = time.perf_counter()
+            attr.sample(ticks, commands)
+            snap = be._finish_tick(int(commands["active"].sum()))
+            commands = ex.step(snap)
+            attr_s += time.perf_counter() - a
             ticks += 1
             continue
         # WarpBackend.tick in its three stages, timed apart
@@ -179,6 +304,19 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             by_active[f"{lo:.2f}-{hi:.2f}"] = {"ticks": int(sel.sum()),
                                                "median_us": float(np.median(arr["tick"][sel]) * 1e6),
                                                "sum_s": float(arr["tick"][sel].sum())}
+    if attr is not None:
+        att = attr.summary(be.nsub)
+        att["wall_in_samples_s"] = attr_s
+        if att.get("samples"):
+            # the same split for the loop's median tick: host = wall - device time of the full graph
+            tick_med = float(np.median(arr["tick"]) * 1e6)
+            att["median_tick_us"] = tick_med
+            att["host_and_gaps_us"] = tick_med - att["full_median_us"]
+        out["attribution"] = att
+        # sampled ticks also launch the other two graphs and copy the state: the loop counts each
+        # of them at the median unsampled tick, and the raw wall is kept beside it
+        out["loop_raw_s"] = loop_s
+        loop_s = loop_s - attr_s + len(attr.samples) * float(np.median(arr["tick"]))
     out |= {"ticks": ticks, "loop_s": loop_s, "done": bool(ex.done()),
             "tick_by_active_fraction": by_active,
             "split_median_us": {k: float(np.median(v) * 1e6) for k, v in arr.items()},
@@ -222,6 +360,8 @@ def main() -> int:
     ap.add_argument("--phys-every", type=int, default=1000)
     ap.add_argument("--niter-every", type=int, default=25)
     ap.add_argument("--kernel-ticks", default="1500")
+    ap.add_argument("--attr-every", type=int, default=0,
+                    help="every N ticks, split the tick's device time into harness and physics (TickAttribution)")
     args = ap.parse_args()
     if args.pick:
         print(pick(args.pick))
@@ -235,7 +375,7 @@ def main() -> int:
     for v in args.variants.split(","):
         print(f"== {v}", flush=True)
         try:
-            r = profile(v, args.worlds, args.ticks, args.phys_every, args.niter_every, kb)
+            r = profile(v, args.worlds, args.ticks, args.phys_every, args.niter_every, kb, args.attr_every)
         except Exception as e:  # noqa: BLE001 - keep the other variants
             import traceback
 
@@ -245,6 +385,8 @@ def main() -> int:
         short = {k: r.get(k) for k in ("variant", "ticks", "loop_s", "phys_standing_s", "phys_mission_mean_s",
                                        "split_median_us", "tick_by_active_fraction", "niter_max_hist", "success", "first_failed_gates",
                                        "compile_s", "error")}
+        if r.get("attribution"):
+            short["attribution"] = {k: x for k, x in r["attribution"].items() if k != "rows"}
         print(json.dumps(short, default=str), flush=True)
         for k in r.get("kernels", [])[:1]:
             print("kernel top:", json.dumps(k["top"][:15]), "total ms", k["gpu_ms_total"], flush=True)

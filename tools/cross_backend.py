@@ -139,6 +139,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--compare-only", action="store_true")
+    ap.add_argument("--backends", default="cpu,warp",
+                    help="which runs to make (the other must already be in OUT, e.g. a cpu run copied "
+                         "from an earlier report to compare a warp setting against)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     timings = {}
@@ -149,7 +152,10 @@ def main(argv: list[str] | None = None) -> int:
         from guidefetch.sim.runner import run_batch
 
         eps = episode_list(args.scenes, args.seeds, args.provenance, args.schedules)
-        for be in ("cpu", "warp"):
+        which = [b for b in args.backends.split(",") if b]
+        if not which or set(which) - {"cpu", "warp"}:
+            ap.error(f"--backends: expected a subset of cpu,warp; found {args.backends!r}")
+        for be in which:
             kw = {"nthread": args.threads} if be == "cpu" and args.threads else {}
             t0 = time.perf_counter()
             s = run_batch(eps, out / be, backend=be, progress=False, backend_kw=kw)

@@ -469,10 +469,12 @@ class WarpBackend:
         for _ in range(self.nsub):
             self.mjw.step(self.m, self.d)
 
-    def _launch_tick(self) -> None:
+    def _launch_tick(self, physics: bool = True) -> None:
         """One control tick on the device, copies included: the pinned command buffer in, the
         snapshot out to pinned memory. Captured as one graph, so a tick costs the host one
-        ``capture_launch`` and one synchronize."""
+        ``capture_launch`` and one synchronize. ``physics=False`` leaves out the ``mjw.step``
+        calls and nothing else (benchmarks/profile_warp.py times that graph to split a tick's
+        device time into physics and the harness's own kernels and copies)."""
         wp, WK, d, n, ns = self.wp, self.WK, self.d, self.nworld, self.nsub
         wp.copy(self.cmd_dev, self.cmd_host)
         wp.launch(WK.control_tick, dim=(n, 2), inputs=[
@@ -489,7 +491,8 @@ class WarpBackend:
             wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
                                                        self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
                                                        *snap_in, self.snap_dev])
-            self.mjw.step(self.m, d)
+            if physics:
+                self.mjw.step(self.m, d)
             wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts_in)
         wp.launch(WK.tick_finish, dim=n, inputs=[self.cmd_dev, *snap_in, self.t_yaw, self.sync_rel, self.sync_q,
                                                  self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel,

@@ -1,0 +1,66 @@
+"""benchmarks/profile_warp.py's in-situ tick attribution (issue 7's "where the time goes"): the
+sampled ticks time two extra graphs from a saved copy of the whole device state, so a mission
+with sampling must be exactly the mission without it. Runs on warp's CPU device."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+try:
+    import mujoco_warp  # noqa: F401
+    HAS_MJW = True
+except ImportError:
+    HAS_MJW = False
+
+
+def _mission(ticks: int, attr_every: int):
+    from guidefetch import _core
+    from guidefetch.commands.bench import _plans, paper_cycle
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.runner import registry_ids
+    from profile_warp import TickAttribution
+
+    eps = paper_cycle(4)
+    gates = json.loads(_core.gate_config_json())
+    be = WarpBackend([WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps], device="cpu")
+    be.set_executor_config(gates)
+    ids = [registry_ids(e.scene) for e in eps]
+    ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
+                        [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
+                        np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    be.stabilize()
+    attr = TickAttribution(be) if attr_every else None
+    commands, rows = ex.commands(), []
+    for t in range(ticks):
+        if attr is not None and t % attr_every == attr_every - 1:
+            attr.sample(t, commands)
+            snap = be._finish_tick(int(commands["active"].sum()))
+        else:
+            snap = be.tick(commands)
+        rows.append(snap.copy())
+        commands = ex.step(snap)
+    return np.stack(rows), be.d.qpos.numpy().copy(), attr
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp and mujoco_warp importable")
+@pytest.mark.slow
+def test_sampled_ticks_leave_the_mission_unchanged_and_split_the_tick():
+    plain, q_plain, _ = _mission(12, 0)
+    sampled, q_sampled, attr = _mission(12, 4)
+    assert len(attr.samples) == 3
+    # the harness-only and physics-only launches ran from the same state and were undone
+    np.testing.assert_array_equal(sampled, plain)
+    np.testing.assert_array_equal(q_sampled, q_plain)
+    s = attr.summary(nsub=4)
+    assert s["samples"] == 3 and s["saved_state_mb"] > 0
+    # the harness graph has no physics step, so it is far cheaper than the full tick
+    assert 0 < s["harness_median_us"] < s["full_median_us"]
+    assert s["phys_in_situ_step_mean_us"] > 0
