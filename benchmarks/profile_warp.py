@@ -82,118 +82,6 @@ def kernel_breakdown(be, commands) -> dict:
             "top": [{"name": k, "ms": ms, "count": c} for k, ms, c in rows[:40]]}
 
 
-def _device_arrays(be) -> list:
-    """Every warp array a tick can write: the backend's own (controller state, snapshot and
-    command buffers, pinned host ones included) and mujoco_warp Data's, nested structs (contacts,
-    constraints) included. The model is read-only and left out."""
-    import dataclasses
-
-    wp = be.wp
-    out: list = []
-    seen: set[int] = set()
-
-    def take(v) -> None:
-        if isinstance(v, wp.array) and id(v) not in seen and v.size > 0:
-            seen.add(id(v))
-            out.append(v)
-
-    def visit(obj, depth: int) -> None:
-        for f in dataclasses.fields(obj):
-            v = getattr(obj, f.name, None)
-            if dataclasses.is_dataclass(v) and not isinstance(v, type) and depth < 2:
-                visit(v, depth + 1)
-            else:
-                take(v)
-    visit(be.d, 0)
-    for v in vars(be).values():
-        take(v)
-    return out
-
-
-class TickAttribution:
-    """In-situ split of one tick's device time, on the mission's own states and with the
-    controllers running (the ``phys_mission`` samples replay 4 physics steps with the arm's
-    targets frozen at the last tick's). At a sampled tick, from the same saved state:
-
-    - ``harness``: the tick graph without the ``mjw.step`` calls -- command copy, controllers,
-      snapshot and contact-flag kernels, clock, both D2H copies (``_launch_tick(physics=False)``);
-    - ``phys``: the 4-step physics graph alone (controls as the last tick left them);
-    - ``full``: the real tick graph; the mission goes on from its result.
-
-    Each is one graph launch bracketed by CUDA timing events on the launch stream (device time,
-    the host's launch and synchronize left out), plus the host wall of launch + synchronize.
-    The state is restored from a full copy before ``phys`` and before ``full``, so the mission
-    is the one that runs without sampling."""
-
-    def __init__(self, be):
-        self.be = be
-        self.wp = be.wp
-        self.arrays = _device_arrays(be)
-        self.nbytes = int(sum(a.capacity for a in self.arrays))
-        self.graph_h = None
-        self.samples: list[dict] = []
-
-    def _save(self) -> list:
-        return [self.wp.clone(a) for a in self.arrays]
-
-    def _restore(self, saved: list) -> None:
-        for dst, src in zip(self.arrays, saved):
-            self.wp.copy(dst, src)
-        self.wp.synchronize_device(self.be.device)
-
-    def _timed(self, launch) -> tuple[float, float]:
-        wp, dev = self.wp, self.be.device
-        wp.synchronize_device(dev)
-        if not self.be.use_graph:           # warp's CPU device (tests): wall time only
-            t0 = time.perf_counter()
-            launch()
-            wp.synchronize_device(dev)
-            w = time.perf_counter() - t0
-            return w, w
-        e0, e1 = wp.Event(dev, enable_timing=True), wp.Event(dev, enable_timing=True)
-        t0 = time.perf_counter()
-        wp.record_event(e0)
-        launch()
-        wp.record_event(e1)
-        wp.synchronize_device(dev)
-        wall = time.perf_counter() - t0
-        return wp.get_event_elapsed_time(e0, e1) * 1e-3, wall
-
-    def sample(self, tick: int, commands) -> None:
-        """Time the three graphs at this tick; leaves the backend exactly as ``be.tick`` would
-        (the caller then runs ``be._finish_tick``)."""
-        be, wp = self.be, self.wp
-        be._pack_commands(commands)
-        with wp.ScopedDevice(be.device):
-            saved = self._save()
-            if be.use_graph and self.graph_h is None:
-                self.graph_h = be._capture(lambda: be._launch_tick(physics=False))   # runs it once eagerly
-                self._restore(saved)
-            if be.use_graph:
-                h, hw = self._timed(lambda: wp.capture_launch(self.graph_h))
-            else:
-                h, hw = self._timed(lambda: be._launch_tick(physics=False))
-            self._restore(saved)
-            p, pw = self._timed(lambda: be._run("phys"))
-            self._restore(saved)
-            f, fw = self._timed(lambda: be._run("tick"))
-        self.samples.append({"tick": tick, "active": int(commands["active"].sum()), "harness_s": h, "phys_s": p,
-                             "full_s": f, "harness_wall_s": hw, "phys_wall_s": pw, "full_wall_s": fw})
-
-    def summary(self, nsub: int) -> dict:
-        if not self.samples:
-            return {}
-        col = {k: np.array([s[k] for s in self.samples]) for k in self.samples[0] if k.endswith("_s")}
-        med = {k[:-2] + "_median_us": float(np.median(v) * 1e6) for k, v in col.items()}
-        mean = {k[:-2] + "_mean_us": float(np.mean(v) * 1e6) for k, v in col.items()}
-        insitu = col["full_s"] - col["harness_s"]
-        return {"samples": len(self.samples), "saved_state_mb": self.nbytes / 2**20, **med, **mean,
-                "phys_in_situ_step_mean_us": float(np.mean(insitu) / nsub * 1e6),
-                "phys_in_situ_step_median_us": float(np.median(insitu) / nsub * 1e6),
-                "phys_replay_step_mean_us": float(np.mean(col["phys_s"]) / nsub * 1e6),
-                "rows": self.samples}
-
-
 def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: int, kb_ticks: set,
             attr_every: int = 0) -> dict:
     from guidefetch import _core
@@ -201,6 +89,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.warp_attribution import TickAttribution
     from guidefetch.sim.runner import registry_ids
 
     eps = paper_cycle(n)
@@ -264,7 +153,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             attr.sample(ticks, commands)
             snap = be._finish_tick(int(commands["active"].sum()))
             commands = ex.step(snap)
-            attr_s += time.perf_counter() - a
+            attr_s += time.perf_counter() - a - attr.samples[-1]["full_wall_s"]   # the extra graphs and copies
             ticks += 1
             continue
         # WarpBackend.tick in its three stages, timed apart
@@ -313,10 +202,10 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             att["median_tick_us"] = tick_med
             att["host_and_gaps_us"] = tick_med - att["full_median_us"]
         out["attribution"] = att
-        # sampled ticks also launch the other two graphs and copy the state: the loop counts each
-        # of them at the median unsampled tick, and the raw wall is kept beside it
+        # sampled ticks also launch the other two graphs and copy the state: that extra time is
+        # taken out of the loop (the real tick's launch and wait stay in), the raw wall kept beside it
         out["loop_raw_s"] = loop_s
-        loop_s = loop_s - attr_s + len(attr.samples) * float(np.median(arr["tick"]))
+        loop_s = loop_s - attr_s
     out |= {"ticks": ticks, "loop_s": loop_s, "done": bool(ex.done()),
             "tick_by_active_fraction": by_active,
             "split_median_us": {k: float(np.median(v) * 1e6) for k, v in arr.items()},

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 try:
     import mujoco_warp  # noqa: F401
@@ -26,7 +25,7 @@ def _mission(ticks: int, attr_every: int):
     from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
     from guidefetch.sim.runner import registry_ids
-    from profile_warp import TickAttribution
+    from guidefetch.sim.warp_attribution import TickAttribution
 
     eps = paper_cycle(4)
     gates = json.loads(_core.gate_config_json())

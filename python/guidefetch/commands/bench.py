@@ -13,6 +13,10 @@ commands = executor.step(snap)``) without record writing. Printed per N:
   latency is measured on the settled, standing worlds (the issue's floor) and, sampled every 500
   ticks, on the mission's own states (more contacts and solver iterations while grasping and
   carrying): the second, "mission" floor is what the physics of this workload costs by itself.
+- warp only, sampled every 250 ticks (``sim/warp_attribution.py``): the tick's device time split
+  in situ into the harness's own graph (controllers, snapshot kernels, copies) and the physics,
+  with the controllers running; the in-situ physics step gives the third floor
+  (``physics_floor_in_situ_s``), and the split says where the loop's time goes.
 """
 from __future__ import annotations
 
@@ -76,10 +80,12 @@ def _cpu_physics_latency(be, repeats: int) -> float:
 
 
 def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int | None = None,
-              repeats: int = 30, backend_kw: dict | None = None, sample_every: int = 500) -> dict:
+              repeats: int = 30, backend_kw: dict | None = None, sample_every: int = 500,
+              attr_every: int = 250) -> dict:
     """Measure one batch size (module docstring); returns a JSON-ready dict. Every
     ``sample_every`` ticks (0: never) the physics-only latency is also measured on the mission's
-    current states, giving a second floor (``physics_floor_mission_s``)."""
+    current states, giving a second floor (``physics_floor_mission_s``); on warp, every
+    ``attr_every`` ticks (0: never) the tick is split in situ (``physics_floor_in_situ_s``)."""
     import numpy as np
 
     from guidefetch import _core
@@ -129,16 +135,28 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
     t_be = t_ex = t_sample = 0.0
     ticks = 0
     mission_lat = []
+    attr = None
+    if backend == "warp" and attr_every > 0:
+        from guidefetch.sim.warp_attribution import TickAttribution
+
+        attr = TickAttribution(be)
     t2 = time.perf_counter()
     while True:
         a = time.perf_counter()
-        snap = be.tick(commands)
+        extra = 0.0
+        if attr is not None and ticks > 0 and ticks % attr_every == 0:
+            attr.sample(ticks, commands)        # the real tick, with two more graphs timed beside it
+            snap = be._finish_tick(int(np.count_nonzero(commands["active"])))
+            extra = time.perf_counter() - a - attr.samples[-1]["full_wall_s"]
+            t_sample += extra                   # taken out of the loop wall, as the samples below
+        else:
+            snap = be.tick(commands)
         b = time.perf_counter()
         if ticks == 0:
             out["first_tick_s"] = b - a          # includes the tick graph's eager run and capture
         commands = ex.step(snap)
         t_ex += time.perf_counter() - b
-        t_be += b - a
+        t_be += b - a - extra
         ticks += 1
         if ex.done():
             break
@@ -171,6 +189,16 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         ml = float(np.mean(mission_lat))
         out |= {"physics_step_latency_mission_s": ml, "mission_samples": len(mission_lat),
                 "physics_floor_mission_s": longest_steps * ml, "loop_over_mission_floor": loop_s / (longest_steps * ml)}
+    if attr is not None and attr.samples:
+        sm = attr.summary(be.nsub)
+        ins = sm["phys_in_situ_step_mean_us"] * 1e-6
+        out |= {"physics_step_latency_in_situ_s": ins, "in_situ_samples": sm["samples"],
+                "physics_floor_in_situ_s": longest_steps * ins,
+                "loop_over_in_situ_floor": loop_s / (longest_steps * ins),
+                # a tick's wall = harness graph + in-situ physics + host (pack, executor, wake-up)
+                "harness_device_per_tick_s": sm["harness_mean_us"] * 1e-6,
+                "physics_in_situ_per_tick_s": (sm["full_mean_us"] - sm["harness_mean_us"]) * 1e-6,
+                "host_per_tick_s": loop_s / ticks - sm["full_mean_us"] * 1e-6}
     if backend == "warp":
         out["solver_cap_worlds"] = int(np.count_nonzero(be.solver_cap_hits()))
         out["linesearch_cap_worlds"] = int(np.count_nonzero(be.linesearch_cap_hits()))
@@ -196,6 +224,11 @@ def format_row(r: dict) -> str:
     if "physics_floor_mission_s" in r:
         s += (f"  mission-state step {r['physics_step_latency_mission_s'] * 1e6:.1f} us  mission floor "
               f"{r['physics_floor_mission_s']:.1f} s  loop/mission floor {r['loop_over_mission_floor']:.3f}")
+    if "physics_floor_in_situ_s" in r:
+        s += (f"  in-situ step {r['physics_step_latency_in_situ_s'] * 1e6:.1f} us  in-situ floor "
+              f"{r['physics_floor_in_situ_s']:.1f} s  loop/in-situ floor {r['loop_over_in_situ_floor']:.3f}  "
+              f"tick = physics {r['physics_in_situ_per_tick_s'] * 1e6:.0f} + harness "
+              f"{r['harness_device_per_tick_s'] * 1e6:.0f} + host {r['host_per_tick_s'] * 1e6:.0f} us")
     return s
 
 

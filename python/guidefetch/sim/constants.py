@@ -25,10 +25,18 @@ NJMAX_STANDING_PER_WORLD = 192
 # 100 iterations at tolerance 1e-8 (float64). Why a cap: one batched step runs the solver loop
 # until the LAST of the N worlds converges, and in float32 a grasping world needs up to 6-12
 # iterations where a standing one needs 1; every iteration is ~10 kernel launches (~58 us at 360
-# worlds on an H200). Measured (docs/GPU.md, H200, 360 worlds, first 5000 ticks): the cap cuts a
-# mission tick from 5.68 to 4.52 ms. Against the uncapped warp solve (seed 0, parallel, each scene,
-# warp CPU device) it moves every lift/hold gate value by <= 8 um and <= 0.005 deg, the verdicts and
-# makespans not at all; the cross-backend report checks every episode against the float64 CPU solve. Worlds that hit the cap are counted (WarpBackend.solver_cap_hits).
+# worlds on an H200). History (docs/GPU.md, "Newton iteration cap"):
+# - cap 3 (the default, since session 2): a mission tick 5.68 -> 4.52 ms on an H200 (first 5000 ticks); against
+#   the uncapped warp solve every lift/hold gate value moved by <= 8 um and <= 0.005 deg.
+# - cap 2, measured in session 7 and NOT the default: the 360-world mission loop 55.2 -> 49.7 s on an
+#   H100 (same call, docs/results/h100_profile_attribution_s7.json), 360/360 successes either way;
+#   against the float64 CPU backend on the 180 scripted paper episodes, 180/180 verdicts agree at
+#   both caps, but the largest gate-value differences grow from 20 to 75 um (separation) and
+#   0.012 to 0.051 deg (tilt), and a carried cup's orientation drifts from the CPU's by 2.5e-4 (a
+#   quaternion component) within 8 ticks, beyond the 1e-4 the kernel tests hold the backends to
+#   (tests/test_sim_warp.py). The speed is there for who wants it: GUIDEFETCH_WARP_SOLVER_ITERATIONS=2.
+# The cross-backend report (tools/cross_backend.py) checks every episode against the float64
+# solve; worlds that hit the cap are counted (WarpBackend.solver_cap_hits).
 WARP_SOLVER_ITERATIONS = int(os.environ.get("GUIDEFETCH_WARP_SOLVER_ITERATIONS", "3"))
 # mujoco_warp constraint Jacobian layout (warp backend only; "auto" is sparse for nv > 32, ours is 38).
 # A layout choice for the linear algebra, not a physics setting.
