@@ -554,6 +554,24 @@ def test_bench_row_reports_end_to_end_less_compile():
     assert "loop    54.5 s" in line and "success 360/360" in line, line
 
 
+def test_bench_row_reports_the_in_situ_floor_and_the_tick_split():
+    """On warp the row also carries the in-situ physics floor and the tick's split into physics,
+    harness graph and host (sim/warp_attribution.py), the figures the issue's 1.25x goal and its
+    "where the time goes" are read on."""
+    from guidefetch.commands.bench import format_row
+
+    r = {"backend": "warp", "worlds": 360, "physics_step_latency_s": 473.0e-6, "world_steps_per_s": 761e3,
+         "harness_overhead_per_tick_s": 1.49e-3, "executor_per_tick_s": 37e-6, "loop_s": 54.53, "e2e_s": 81.66,
+         "e2e_warm_s": 58.54, "physics_floor_s": 30.53, "loop_over_floor": 1.786, "e2e_over_floor": 2.675,
+         "success": 360, "episodes": 360, "physics_step_latency_in_situ_s": 780.2e-6,
+         "physics_floor_in_situ_s": 50.35, "loop_over_in_situ_floor": 1.083, "physics_in_situ_per_tick_s": 3121e-6,
+         "harness_device_per_tick_s": 254e-6, "host_per_tick_s": 5e-6}
+    line = format_row(r)
+    assert "in-situ step 780.2 us  in-situ floor 50.4 s  loop/in-situ floor 1.083" in line, line
+    assert "tick = physics 3121 + harness 254 + host 5 us" in line, line
+    assert "loop/floor 1.786" in line, line
+
+
 def test_bench_rejects_bad_worlds():
     r = subprocess.run([sys.executable, "-m", "guidefetch.cli", "bench", "--worlds", "0"], capture_output=True,
                        text=True, timeout=120)

@@ -6,8 +6,9 @@ one batch, the same hot loop as ``sim/runner.py`` (``snap = backend.tick(command
 commands = executor.step(snap)``) without record writing. Printed per N:
 
 - physics-only batched step latency (one step of all N worlds, warm, median) and world-steps/s
-- harness overhead per tick (loop wall / ticks minus ``nsub`` physics steps), split into executor
-  and backend (controllers, copies) where measurable
+- excess per tick over the standing physics (loop wall / ticks minus ``nsub`` standing physics
+  steps; ``harness_overhead_per_tick_s``) with the executor's share. On warp most of it is the
+  mission's own physics, not harness: the in-situ split below says how much
 - end-to-end wall (backend build + stabilization + loop) and the mission loop alone
 - physics floor = longest episode's steps x physics-only step latency, and wall / floor. The
   latency is measured on the settled, standing worlds (the issue's floor) and, sampled every 500
@@ -216,7 +217,7 @@ def format_row(r: dict) -> str:
     s = (f"{r['backend']:>5} N={r['worlds']:>5}  step {r['physics_step_latency_s'] * 1e6:8.1f} us  "
          f"{r['world_steps_per_s'] / 1e6:6.3f} M world-steps/s")
     if "loop_s" in r:
-        s += (f"  overhead/tick {r['harness_overhead_per_tick_s'] * 1e6:8.1f} us (executor "
+        s += (f"  excess/tick over standing physics {r['harness_overhead_per_tick_s'] * 1e6:8.1f} us (executor "
               f"{r['executor_per_tick_s'] * 1e6:.0f} us)  loop {r['loop_s']:7.1f} s  e2e {r['e2e_s']:7.1f} s "
               f"(warm {r['e2e_warm_s']:.1f} s)  "
               f"floor {r['physics_floor_s']:7.1f} s  loop/floor {r['loop_over_floor']:.3f}  e2e/floor "
