@@ -50,7 +50,9 @@ class TickAttribution:
 
     - ``harness``: the tick graph without the ``mjw.step`` calls -- command copy, controllers,
       snapshot and contact-flag kernels, clock, both D2H copies (``_launch_tick(physics=False)``);
-    - ``phys``: the 4-step physics graph alone (controls as the last tick left them);
+    - ``phys``: the 4-step physics graph alone (controls as the last tick left them), and
+      ``phys_after_controls`` the same graph launched right after the harness graph (this tick's
+      controls and the last substep's root poses applied, the physics not yet stepped);
     - ``full``: the real tick graph; the mission goes on from its result.
 
     Each is one graph launch bracketed by CUDA timing events on the launch stream (device time,
@@ -106,12 +108,15 @@ class TickAttribution:
                 h, hw = self._timed(lambda: wp.capture_launch(self.graph_h))
             else:
                 h, hw = self._timed(lambda: be._launch_tick(physics=False))
+            # the physics graph right after the harness graph: this tick's controls and the last
+            # substep's root poses applied, the physics state not yet stepped
+            pc, _ = self._timed(lambda: be._run("phys"))
             self._restore(saved)
             p, pw = self._timed(lambda: be._run("phys"))
             self._restore(saved)
             f, fw = self._timed(lambda: be._run("tick"))
         self.samples.append({"tick": tick, "active": int(commands["active"].sum()), "harness_s": h, "phys_s": p,
-                             "full_s": f, "harness_wall_s": hw, "phys_wall_s": pw, "full_wall_s": fw})
+                             "full_s": f, "phys_after_controls_s": pc, "harness_wall_s": hw, "phys_wall_s": pw, "full_wall_s": fw})
 
     def summary(self, nsub: int) -> dict:
         if not self.samples:
@@ -124,4 +129,5 @@ class TickAttribution:
                 "phys_in_situ_step_mean_us": float(np.mean(insitu) / nsub * 1e6),
                 "phys_in_situ_step_median_us": float(np.median(insitu) / nsub * 1e6),
                 "phys_replay_step_mean_us": float(np.mean(col["phys_s"]) / nsub * 1e6),
+                "phys_after_controls_step_mean_us": float(np.mean(col["phys_after_controls_s"]) / nsub * 1e6),
                 "rows": self.samples}
