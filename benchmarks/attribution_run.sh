@@ -2,7 +2,7 @@
 # The seventh session's device measurement (issue 7), one call, in priority order; every step
 # writes under OUT as it goes, so a cut-off call keeps what finished:
 #   1. profile, iteration cap 3 (the constants): the whole 360-world mission with the in-situ tick
-#      attribution every 250 ticks (benchmarks/profile_warp.py TickAttribution)
+#      attribution every 250 ticks (python/guidefetch/sim/warp_attribution.py)
 #   2. cross-backend report on the current code: 3 scenes x 30 seeds x 2 schedules (180 episodes)
 #   3. profile, Newton cap 2 (the same mission and attribution)
 #   4. cross-backend with cap 2 on warp, against step 2's cpu records

@@ -85,12 +85,11 @@ def kernel_breakdown(be, commands) -> dict:
 def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: int, kb_ticks: set,
             attr_every: int = 0) -> dict:
     from guidefetch import _core
-    from guidefetch.commands.bench import _plans, paper_cycle
+    from guidefetch.commands.bench import paper_cycle, paper_executor
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
     from guidefetch.sim.warp_attribution import TickAttribution
-    from guidefetch.sim.runner import registry_ids
 
     eps = paper_cycle(n)
     gates = json.loads(_core.gate_config_json())
@@ -123,10 +122,7 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
           "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
           "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box, "effective_park_dz_m": be.park_dz_m}
     be.set_executor_config(gates)
-    ids = [registry_ids(e.scene) for e in eps]
-    ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
-                        [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
-                        np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    ex = paper_executor(eps, be, gates)
     be.stabilize()
     out = {"variant": variant, "overrides": ov, "worlds": n, "setup_s": time.perf_counter() - t0,
            "compile_s": be.compile_s}
@@ -149,11 +145,9 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             ticks += 1
             continue
         if attr is not None and ticks % attr_every == 0:
-            a = time.perf_counter()
-            attr.sample(ticks, commands)
-            snap = be._finish_tick(int(commands["active"].sum()))
+            snap, extra = attr.tick(ticks, commands)
+            attr_s += extra                 # the extra graphs and copies
             commands = ex.step(snap)
-            attr_s += time.perf_counter() - a - attr.samples[-1]["full_wall_s"]   # the extra graphs and copies
             ticks += 1
             continue
         # WarpBackend.tick in its three stages, timed apart

@@ -4,8 +4,6 @@ with sampling must be exactly the mission without it. Runs on warp's CPU device.
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,28 +18,23 @@ except ImportError:
 
 def _mission(ticks: int, attr_every: int):
     from guidefetch import _core
-    from guidefetch.commands.bench import _plans, paper_cycle
+    from guidefetch.commands.bench import paper_cycle, paper_executor
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
-    from guidefetch.sim.runner import registry_ids
     from guidefetch.sim.warp_attribution import TickAttribution
 
     eps = paper_cycle(4)
     gates = json.loads(_core.gate_config_json())
     be = WarpBackend([WorldSpec(e.scene, e.schedule, perturbation(e.scene, e.seed)) for e in eps], device="cpu")
     be.set_executor_config(gates)
-    ids = [registry_ids(e.scene) for e in eps]
-    ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
-                        [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
-                        np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    ex = paper_executor(eps, be, gates)
     be.stabilize()
     attr = TickAttribution(be) if attr_every else None
     commands, rows = ex.commands(), []
     for t in range(ticks):
         if attr is not None and t % attr_every == attr_every - 1:
-            attr.sample(t, commands)
-            snap = be._finish_tick(int(commands["active"].sum()))
+            snap, _ = attr.tick(t, commands)
         else:
             snap = be.tick(commands)
         rows.append(snap.copy())

@@ -58,6 +58,20 @@ def _plans(eps):
     return [cache[(e.scene, e.schedule)] for e in eps]
 
 
+def paper_executor(eps, be, gates: dict):
+    """The Rust executor for ``eps`` (scripted reference plans, :func:`_plans`) on backend
+    ``be``'s worlds and routes: the same construction as ``sim/runner.run_batch``."""
+    import numpy as np
+
+    from guidefetch import _core
+    from guidefetch.sim.runner import registry_ids
+
+    ids = [registry_ids(e.scene) for e in eps]
+    return _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
+                          [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
+                          np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+
+
 def _cpu_physics_latency(be, repeats: int) -> float:
     """One batched rollout of ``nsub`` steps of every world with the current controls, / nsub.
     ``_rollout`` returns new states without storing them, so the mission is unaffected."""
@@ -92,7 +106,6 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
     from guidefetch import _core
     from guidefetch.sim.backend import WorldSpec, make_backend
     from guidefetch.sim.perturb import perturbation
-    from guidefetch.sim.runner import registry_ids
 
     eps = paper_cycle(n)
     gates = json.loads(_core.gate_config_json())
@@ -105,10 +118,7 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
     # _rollout) beyond the Backend protocol
     be: Any = make_backend(backend, worlds, **kw)
     be.set_executor_config(gates)
-    ids = [registry_ids(e.scene) for e in eps]
-    ex = _core.Executor(_plans(eps), [e.schedule for e in eps], [i["pickup"] for i in ids],
-                        [i["final"] for i in ids], [i["object"] for i in ids], json.dumps(gates),
-                        np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    ex = paper_executor(eps, be, gates)
     build_s = time.perf_counter() - t0
     t1 = time.perf_counter()
     if backend == "warp" and physics_only:
@@ -146,9 +156,7 @@ def bench_one(backend: str, n: int, *, physics_only: bool = False, threads: int 
         a = time.perf_counter()
         extra = 0.0
         if attr is not None and ticks > 0 and ticks % attr_every == 0:
-            attr.sample(ticks, commands)        # the real tick, with two more graphs timed beside it
-            snap = be._finish_tick(int(np.count_nonzero(commands["active"])))
-            extra = time.perf_counter() - a - attr.samples[-1]["full_wall_s"]
+            snap, extra = attr.tick(ticks, commands)   # the real tick, two more graphs timed beside it
             t_sample += extra                   # taken out of the loop wall, as the samples below
         else:
             snap = be.tick(commands)

@@ -473,8 +473,8 @@ class WarpBackend:
         """One control tick on the device, copies included: the pinned command buffer in, the
         snapshot out to pinned memory. Captured as one graph, so a tick costs the host one
         ``capture_launch`` and one synchronize. ``physics=False`` leaves out the ``mjw.step``
-        calls and nothing else (benchmarks/profile_warp.py times that graph to split a tick's
-        device time into physics and the harness's own kernels and copies)."""
+        calls and nothing else (sim/warp_attribution.py times that graph to split a tick's device
+        time into physics and the harness's own kernels and copies)."""
         wp, WK, d, n, ns = self.wp, self.WK, self.d, self.nworld, self.nsub
         wp.copy(self.cmd_dev, self.cmd_host)
         wp.launch(WK.control_tick, dim=(n, 2), inputs=[

@@ -118,6 +118,15 @@ class TickAttribution:
         self.samples.append({"tick": tick, "active": int(commands["active"].sum()), "harness_s": h, "phys_s": p,
                              "full_s": f, "phys_after_controls_s": pc, "harness_wall_s": hw, "phys_wall_s": pw, "full_wall_s": fw})
 
+    def tick(self, tick: int, commands: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
+        """``be.tick(commands)`` with a sample taken: returns the tick's snapshot and the wall
+        the sample added beyond the real tick's launch and wait (for the caller to take out of
+        its loop time)."""
+        t0 = time.perf_counter()
+        self.sample(tick, commands)
+        snap = self.be._finish_tick(int(np.count_nonzero(commands["active"])))
+        return snap, time.perf_counter() - t0 - self.samples[-1]["full_wall_s"]
+
     def summary(self, nsub: int) -> dict:
         if not self.samples:
             return {}
