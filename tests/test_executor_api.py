@@ -204,3 +204,37 @@ def test_ik_dls_step_matches_numpy():
     assert dq3.shape == (4, 7)
     with pytest.raises(ShapeError):
         _core.ik_dls_step(jac, err[:, :3].copy(), lam)
+
+
+def test_step_with_advance_flags_keeps_each_world_on_its_own_clock():
+    """Worlds stepped at different ticks (event stepping) end with the records they would have had
+    stepped together: the executor advances only the flagged worlds and reads only their rows."""
+    plans, schedules = [compiled("home", "parallel")] * 2, ["parallel"] * 2
+    together, apart = make_executor(plans, schedules), make_executor(plans, schedules)
+    sim = FakeSim(2, gripper_works=[True, True])
+    cmd = together.step(sim.snapshot(None, 1))
+    while not together.done():
+        cmd = together.step(sim.snapshot(cmd, NSUB))
+    sims = [FakeSim(1, gripper_works=[True]) for _ in range(2)]
+    snap = np.concatenate([s.snapshot(None, 1) for s in sims])
+    cmd = apart.step(snap)
+    last = [None, None]
+    tick = 0
+    while not apart.done():
+        adv = np.array([True, tick % 3 == 0])          # world 1 advances every third call only
+        rows = []
+        for w, s in enumerate(sims):
+            if adv[w]:
+                one = {k: v[w:w + 1] for k, v in cmd.items()}
+                last[w] = s.snapshot(one, NSUB)
+            rows.append(last[w] if last[w] is not None else np.zeros((1, NSUB, len(F))))
+        before = {k: v.copy() for k, v in cmd.items()}
+        cmd = apart.step(np.ascontiguousarray(np.concatenate(rows)), adv)
+        if not adv[1]:
+            for k in before:
+                assert np.array_equal(cmd[k][1], before[k][1]), k      # world 1 untouched
+        tick += 1
+        assert tick < 20000
+    assert [json.loads(r) for r in apart.results_json()] == [json.loads(r) for r in together.results_json()]
+    with pytest.raises(ShapeError, match="advance: expected 2 flags"):
+        apart.step(np.ascontiguousarray(np.concatenate(rows)), np.array([True]))

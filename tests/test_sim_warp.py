@@ -481,7 +481,8 @@ def test_control_kernel_matches_numpy_controllers():
         route = np.array([[groute, froute]] * n, np.int32)
         el = np.full((n, 2), elapsed)
         cmd = np.zeros((n, WK.NCMD))
-        cmd[:, 0:2], cmd[:, 2:4], cmd[:, 4:6], cmd[:, 6] = mode, route, el, 1.0
+        cmd[:, 0:2], cmd[:, 2:4], cmd[:, 4:6] = mode, route, el
+        cmd[:, WK.CMD_ACTIVE] = cmd[:, WK.CMD_PHYS] = 1.0
         wp.launch(WK.control_tick, dim=(n, 2), inputs=[A(cmd)] + fixed + list(st.values()) + sync_st +
                   [mocap_seq, progress, ctrl], device=dev)
         for r, k in (("guider", 0), ("fetcher", 1)):

@@ -3,7 +3,7 @@
 use guidefetch_core::config::{self, GateConfig};
 use guidefetch_core::execute::{self, Commands, WorldSpec, MODES, NFIELD, NROBOT, NROUTE, ROUTES, SNAPSHOT_FIELDS};
 use guidefetch_core::Error;
-use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -103,14 +103,22 @@ impl PyExecutor {
 
     /// Advance over one snapshot `(nworld, nsub, NFIELD)` float64 (C-contiguous, read in place);
     /// returns the commands dict for the next tick.
-    fn step<'py>(&mut self, py: Python<'py>, snapshot: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    ///
+    /// `advance` (optional, bool `(nworld,)`): step only these worlds; the others keep their
+    /// clock and commands and their rows are not read (event stepping).
+    #[pyo3(signature = (snapshot, advance=None))]
+    fn step<'py>(&mut self, py: Python<'py>, snapshot: &Bound<'py, PyAny>, advance: Option<PyReadonlyArray1<'py, bool>>) -> PyResult<Bound<'py, PyDict>> {
         let nworld = self.inner.nworld();
         let ro = readonly3(py, snapshot, "snapshot", &format!("({nworld}, nsub, {NFIELD})"))?;
         let s = ro.shape();
         let shape = [s[0], s[1], s[2]];
         let data = ro.as_slice().map_err(|e| to_py(py, Error::Shape(format!("snapshot: {e}"))))?;
+        let adv = match &advance {
+            Some(a) => Some(a.as_slice().map_err(|e| to_py(py, Error::Shape(format!("advance: {e}"))))?),
+            None => None,
+        };
         let inner = &mut self.inner;
-        py.allow_threads(|| inner.step(data, shape).map(|_| ())).py_err(py)?;
+        py.allow_threads(|| inner.step_worlds(data, shape, adv).map(|_| ())).py_err(py)?;
         commands_dict(py, self.inner.commands(), nworld)
     }
 

@@ -690,6 +690,19 @@ impl Executor {
     /// Advance every active world over one snapshot `(nworld, nsub, NFIELD)` given as a flat
     /// row-major slice and its shape. Returns the commands for the next tick.
     pub fn step(&mut self, snapshot: &[f64], shape: [usize; 3]) -> Result<&Commands> {
+        self.step_worlds(snapshot, shape, None)
+    }
+
+    /// As [`Executor::step`], advancing only the active worlds with `advance[w]` true; the others
+    /// keep their clock, modes and commands, and their rows are not read. Each world keeps its own
+    /// mission clock, so worlds may be stepped at different mission times (event stepping).
+    pub fn step_worlds(&mut self, snapshot: &[f64], shape: [usize; 3], advance: Option<&[bool]>) -> Result<&Commands> {
+        if let Some(a) = advance {
+            if a.len() != self.nworld {
+                return Err(Error::Shape(format!("advance: expected {} flags (one per world), found {}", self.nworld, a.len())));
+            }
+        }
+        let stepped = |w: usize| advance.map_or(true, |a| a[w]);
         let [nw, nsub, nf] = shape;
         if nw != self.nworld || nf != NFIELD || nsub == 0 || snapshot.len() != nw * nsub * nf {
             return Err(Error::Shape(format!(
@@ -701,7 +714,7 @@ impl Executor {
         }
         // Validate time before mutating anything, so a bad snapshot leaves the batch untouched.
         for w in 0..self.nworld {
-            if !self.w_active[w] {
+            if !self.w_active[w] || !stepped(w) {
                 continue;
             }
             let base = w * nsub * NFIELD;
@@ -714,7 +727,7 @@ impl Executor {
             }
         }
         for w in 0..self.nworld {
-            if self.w_active[w] {
+            if self.w_active[w] && stepped(w) {
                 let rows = &snapshot[w * nsub * NFIELD..(w + 1) * nsub * NFIELD];
                 self.step_world(w, rows, nsub);
             }

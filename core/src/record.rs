@@ -112,6 +112,10 @@ pub struct ConfigSection {
     /// before it existed, which ran at 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub perturbation_scale: Option<f64>,
+    /// How the batch was stepped: "event" (physics only in the manipulation windows) or "full";
+    /// absent in records written before stepping modes existed, which stepped in full.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stepping: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

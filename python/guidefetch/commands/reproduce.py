@@ -20,6 +20,9 @@ def add_parser(sub) -> None:
     p.add_argument("--perturbation-scale", type=float, default=1.0,
                    help="multiplies the paper's perturbation bounds (start offset, object pose, mass and "
                         "friction ranges) about their nominal values; 1 = the paper, 0 = unperturbed")
+    p.add_argument("--stepping", default="event", choices=["event", "full"],
+                   help="'event' (default): physics only in the manipulation windows, every other phase "
+                        "computed kinematically; 'full': every tick by physics (the reference)")
     p.add_argument("--endpoint", default=None, help="LLM endpoint for online plans (default: embedded model)")
     p.add_argument("--model", default=None, help="LLM model name")
     p.add_argument("--api", default=None, choices=["openai", "ollama"])
@@ -57,7 +60,7 @@ def run(args) -> int:
     summary = run_batch(episodes, args.out, backend=args.backend, resume=args.resume, llm_config=llm,
                         controller=ControllerConfig(gait=args.gait), gate_overrides=gates,
                         progress=not args.no_progress, backend_kw=kw,
-                        perturbation_scale=args.perturbation_scale)
+                        perturbation_scale=args.perturbation_scale, stepping=args.stepping)
     from guidefetch.runs import RecordStore
 
     recs = [r for r in RecordStore(args.out).read()]

@@ -164,7 +164,7 @@ class CpuBackend:
             self.mocap_pos[:, k, :2] = self.transport[r].xy
             self.mocap_pos[:, k, 2] = self.root_z[r]
             self.mocap_quat[:, k] = K.yaw_to_quat(self.transport[r].yaw)
-        self.time_s = 0.0
+        self.time_w = np.zeros(n)
         self.sync_rel = None
         self.last_snapshot = None
         self.active = np.ones(n, dtype=bool)
@@ -279,7 +279,12 @@ class CpuBackend:
             state, sens = self._rollout(idx, blk)
             self.state[:] = state[:, -1]
         self._sens_last = sens[:, -1]
-        self.time_s = 0.0
+        # the last settled row is every world's anchor until its first simulated mission tick
+        rows = np.empty((self.nworld, 1, self.nfield))
+        self._rows(rows, sens[:, -1:], np.zeros((self.nworld, 1)), np.ones((self.nworld, 1)), np.ones((self.nworld, 1)))
+        self.anchor = rows[:, 0].copy()
+        self.anchor_yaw = self.transport["fetcher"].yaw.copy()
+        self.time_w[:] = 0.0
 
 
     def _arm_targets(self, mode: np.ndarray, elapsed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,11 +296,19 @@ class CpuBackend:
         """Phase durations the controllers interpolate over (owned by the Rust gate config)."""
         self.exec_cfg = gate_cfg
 
-    def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
+    def tick(self, commands: dict[str, np.ndarray], advance: np.ndarray | None = None,
+             physics: np.ndarray | None = None) -> np.ndarray:
+        """One control tick of the active worlds in ``advance`` (default: all), each on its own
+        clock; those in ``physics`` (default: all advanced) are stepped by ``mujoco.rollout``, the
+        others get kinematic rows (``stepping.rigid_rows``) from their last simulated row."""
+        from guidefetch.sim.stepping import rigid_rows
+
         ix, n, ns = self.ix, self.nworld, self.nsub
         mode, route, elapsed = commands["mode"], commands["route"], commands["mode_elapsed_s"]
         active, sync = commands["active"], commands["sync_object"]
-        idx = np.nonzero(active)[0]
+        adv = active if advance is None else active & advance
+        phys = adv if physics is None else adv & physics
+        idx = np.nonzero(adv)[0]
         out = np.empty((n, ns, self.nfield))
         if self.last_snapshot is not None:
             out[:] = self.last_snapshot[:, -1:, :]
@@ -305,7 +318,8 @@ class CpuBackend:
         yaw_prev = self.transport["fetcher"].yaw.copy()
         for r, k in (("guider", 0), ("fetcher", 1)):
             before = self.transport[r].xy.copy()
-            xy[r], yaw[r], prog[r] = self.transport[r].advance(mode[:, k], route[:, k], ns, self.dt_s)
+            xy[r], yaw[r], prog[r] = self.transport[r].advance(mode[:, k], route[:, k], ns, self.dt_s,
+                                                               None if advance is None else adv)
             step = np.linalg.norm(self.transport[r].xy - before, axis=1)
             moving = step > 0
             g = self.gait[r]
@@ -326,22 +340,48 @@ class CpuBackend:
         qa, qg = self._arm_targets(mode[:, 1], elapsed[:, 1])
         self.ctrl[:, ix.arm_act] = qa
         self.ctrl[:, ix.gripper_act] = qg
-        ctrl = np.repeat(self.ctrl[idx, None, :], ns, 1)
-        blk = self._control_block(idx, ctrl, self._mpos[idx], self._mquat[idx])
-        state, sens = self._rollout(idx, blk)
-        # object pose synchronization with the end effector, only after the hold gate passed
-        self._sync(idx, sync[idx], state, sens, yaw["fetcher"][idx, -1], yaw_prev[idx])
-        self.state[idx] = state[:, -1]
-        S, F = ix.sensors, self.fields
-        t = self.time_s + self.dt_s * np.arange(1, ns + 1)
-        o = out[idx]
-        o[:, :, F["time_s"]] = t[None, :]
+        t = self.time_w[idx, None] + self.dt_s * np.arange(1, ns + 1)[None, :]
+        tw = np.empty((n, ns))
+        tw[idx] = t
+        pidx = np.nonzero(phys)[0]
+        if len(pidx):
+            ctrl = np.repeat(self.ctrl[pidx, None, :], ns, 1)
+            blk = self._control_block(pidx, ctrl, self._mpos[pidx], self._mquat[pidx])
+            state, sens = self._rollout(pidx, blk)
+            # object pose synchronization with the end effector, only after the hold gate passed
+            self._sync(pidx, sync[pidx], state, sens, yaw["fetcher"][pidx, -1], yaw_prev[pidx])
+            self.state[pidx] = state[:, -1]
+            o = out[pidx]
+            self._rows(o, sens, tw[pidx], prog["guider"][pidx], prog["fetcher"][pidx])
+            out[pidx] = o
+            self.anchor[pidx] = o[:, -1]
+            self.anchor_yaw[pidx] = yaw["fetcher"][pidx, -1]
+        kin = np.nonzero(adv & ~phys)[0]
+        if len(kin):
+            o = out[kin]
+            rigid_rows(o, self.anchor[kin], self.anchor_yaw[kin], self.fields, tw[kin], xy["guider"][kin],
+                       xy["fetcher"][kin], yaw["fetcher"][kin], prog["guider"][kin], prog["fetcher"][kin],
+                       np.asarray(sync[kin], dtype=bool))
+            out[kin] = o
+        self.time_w[idx] = t[:, -1]
+        self.last_snapshot = out
+        return out
+
+    @property
+    def time_s(self) -> float:
+        """The latest mission clock of any world (each world keeps its own)."""
+        return float(self.time_w.max())
+
+    def _rows(self, o: np.ndarray, sens: np.ndarray, t: np.ndarray, prog_g: np.ndarray, prog_f: np.ndarray) -> None:
+        """Snapshot rows ``o (m, nsub, NFIELD)`` from sensordata ``(m, nsub, nsens)``."""
+        S, F = self.ix.sensors, self.fields
+        o[:, :, F["time_s"]] = t
         a, _ = S["guider_root_pos"]
         o[:, :, F["guider_x"]], o[:, :, F["guider_y"]] = sens[:, :, a], sens[:, :, a + 1]
         a, _ = S["fetcher_root_pos"]
         o[:, :, F["fetcher_x"]], o[:, :, F["fetcher_y"]] = sens[:, :, a], sens[:, :, a + 1]
-        o[:, :, F["guider_route_progress"]] = prog["guider"][idx]
-        o[:, :, F["fetcher_route_progress"]] = prog["fetcher"][idx]
+        o[:, :, F["guider_route_progress"]] = prog_g
+        o[:, :, F["fetcher_route_progress"]] = prog_f
         o[:, :, F["stator_contact"]] = sens[:, :, S["stator_contact"][0]] > 0
         o[:, :, F["jaw_contact"]] = sens[:, :, S["jaw_contact"][0]] > 0
         a, _ = S["object_pos"]
@@ -353,10 +393,6 @@ class CpuBackend:
         o[:, :, F["ee_x"]:F["ee_z"] + 1] = sens[:, :, a:a + 3]
         a, _ = S["grasp_ref_pos"]
         o[:, :, F["grasp_ref_x"]:F["grasp_ref_z"] + 1] = sens[:, :, a:a + 3]
-        out[idx] = o
-        self.time_s = float(t[-1])
-        self.last_snapshot = out
-        return out
 
     def _sync(self, idx, sync, state, sens, root_yaw, yaw_prev) -> None:
         """Kinematically carry the object with the end effector (assisted delivery).

@@ -321,8 +321,8 @@ class WarpBackend:
         self._initial_state(start, syaw)
         self._alloc(start, syaw)
         self.use_graph = (dev.startswith("cuda") if use_graph is None else bool(use_graph))
-        self._graph_tick = self._graph_phys = None
-        self.time_s = 0.0
+        self._graph_tick = self._graph_phys = self._graph_kin = None
+        self.time_w = np.zeros(n)
         self.steps_total = 0
         self.setup_s = time.perf_counter() - t0
         self.compile_s: float | None = None       # first graph capture / first launch (kernel compile), set lazily
@@ -416,7 +416,9 @@ class WarpBackend:
         self.frozen_qpos = wp.zeros((n, self.mjm.nq), dtype=wp.float32, device=dev)
         self.mocap_seq = A(np.zeros((n, ns, 14)))
         self.progress = A(np.ones((n, ns, 2)))
-        self.clock = A(np.zeros(1))
+        self.clock = A(np.zeros(n))                 # each world's mission clock
+        self.anchor = A(np.zeros((n, self.nfield)))  # each world's last simulated row (event stepping)
+        self.anchor_yaw = A(np.zeros(n))
         self.arm_key = A(self.alignment.keys)
         self.snap_dev = A(np.zeros((n, ns, self.nfield)))
         self.cmd_dev = A(np.zeros((n, WK.NCMD)))
@@ -491,20 +493,20 @@ class WarpBackend:
             self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
             self.mocap_seq, self.progress, d.ctrl])
         snap_in = [d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
-                   self.sep_half, self.progress, self.clock, self.par]
+                   self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw]
         contacts_in = [d.nacon, d.contact.geom, d.contact.worldid, d.contact.type, self.m.geom_bodyid, self.kid,
                        self._constraint_bit, self.pad]
         for k in range(ns):
             wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
                                                        self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
-                                                       *snap_in, self.snap_dev])
+                                                       *snap_in, self.was_active, self.snap_dev])
             if physics:
                 self.mjw.step(self.m, d)
             wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts_in)
         wp.launch(WK.tick_finish, dim=n, inputs=[self.cmd_dev, *snap_in, self.t_yaw, self.sync_rel, self.sync_q,
                                                  self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel,
                                                  self.snap_dev])
-        wp.launch(WK.advance_clock, dim=1, inputs=[self.clock, self.par, ns])
+        wp.launch(WK.advance_clock, dim=n, inputs=[self.cmd_dev, self.clock, self.par, ns])
         wp.copy(self.snap_host, self.snap_dev)
         wp.copy(self.overflow_host, d.overflow)
 
@@ -519,12 +521,13 @@ class WarpBackend:
 
     def _run(self, which: str) -> None:
         wp = self.wp
-        fn = self._launch_physics if which == "phys" else self._launch_tick
+        fn = {"phys": self._launch_physics, "tick": self._launch_tick,
+              "kin": lambda: self._launch_tick(physics=False)}[which]
         if not self.use_graph:
             with wp.ScopedDevice(self.device):
                 fn()
             return
-        attr = "_graph_phys" if which == "phys" else "_graph_tick"
+        attr = f"_graph_{which}"
         g = getattr(self, attr)
         if g is None:
             t0 = time.perf_counter()
@@ -554,16 +557,33 @@ class WarpBackend:
             self._raise_overflow()
         self._clear_soft_overflow()                 # iteration-cap counts start with the mission
         self.steps_total += n_ticks * self.nsub * self.nworld
-        self.time_s = 0.0
+        self.time_w[:] = 0.0
         self.clock.zero_()
+        # every world's anchor row (stepping.rigid_rows): the settled state and its contacts
+        d, WK = self.d, self.WK
+        with wp.ScopedDevice(self.device):
+            settle = np.zeros((self.nworld, WK.NCMD))
+            settle[:, WK.CMD_ACTIVE] = settle[:, WK.CMD_PHYS] = 1.0
+            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=[d.nacon, d.contact.geom, d.contact.worldid,
+                                                               d.contact.type, self.m.geom_bodyid, self.kid,
+                                                               self._constraint_bit, self.pad])
+            wp.launch(WK.settled_anchor, dim=self.nworld, inputs=[
+                d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
+                self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw,
+                self.t_yaw, wp.array(settle, dtype=wp.float64), self.snap_dev])
+            wp.synchronize_device(self.device)
 
-    def _pack_commands(self, commands: dict[str, np.ndarray]) -> None:
-        c = self._cmd_np
+    def _pack_commands(self, commands: dict[str, np.ndarray], adv: np.ndarray | None = None,
+                       phys: np.ndarray | None = None) -> None:
+        c, WK = self._cmd_np, self.WK
+        adv = commands["active"] if adv is None else adv
+        phys = adv if phys is None else phys
         c[:, 0:2] = commands["mode"]
         c[:, 2:4] = commands["route"]
         c[:, 4:6] = commands["mode_elapsed_s"]
-        c[:, 6] = commands["active"]
-        c[:, 7] = commands["sync_object"]
+        c[:, WK.CMD_ACTIVE] = adv
+        c[:, WK.CMD_SYNC] = commands["sync_object"]
+        c[:, WK.CMD_PHYS] = phys
 
     def _align(self, fetcher_mode: np.ndarray) -> None:
         """Registered-pose alignment of the worlds whose fetcher has just stopped (STAGE), on the
@@ -577,13 +597,26 @@ class WarpBackend:
             self.alignment.solve(due, pos, K.yaw_to_quat(yaw))
             self.arm_key.assign(self.alignment.keys)
 
-    def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
-        """One control tick (module docstring). Returns the pinned host snapshot, a zero-copy view
+    def tick(self, commands: dict[str, np.ndarray], advance: np.ndarray | None = None,
+             physics: np.ndarray | None = None) -> np.ndarray:
+        """One control tick (module docstring) of the active worlds in ``advance`` (default: all),
+        each on its own clock; those in ``physics`` (default: all advanced) are stepped, the others
+        get rigid rows from their anchors (``_rigid_row``). A tick that steps no world launches
+        the graph without the physics steps. Returns the pinned host snapshot, a zero-copy view
         valid until the next call."""
+        active = np.asarray(commands["active"], dtype=bool)
+        adv = active if advance is None else active & advance
+        phys = adv if physics is None else adv & physics
         self._align(commands["mode"][:, 1])
-        self._pack_commands(commands)
-        self._run("tick")                           # H2D commands, controllers, physics, D2H snapshot
-        return self._finish_tick(int(np.count_nonzero(commands["active"])))
+        self._pack_commands(commands, adv, phys)
+        self._run("tick" if phys.any() else "kin")  # H2D commands, controllers, physics, D2H snapshot
+        self.time_w[adv] += self.dt_s * self.nsub
+        return self._finish_tick(int(np.count_nonzero(phys)))
+
+    @property
+    def time_s(self) -> float:
+        """The latest mission clock of any world (each world keeps its own)."""
+        return float(self.time_w.max())
 
     def _finish_tick(self, nact: int) -> np.ndarray:
         """Wait for the tick on the device, refuse overflowed physics, advance the counters."""
@@ -591,7 +624,6 @@ class WarpBackend:
         if (self._overflow_np & self._overflow_fatal).any():
             self._raise_overflow()
         self.steps_total += nact * self.nsub
-        self.time_s = self.time_s + self.dt_s * self.nsub
         return self._snap_np
 
     def _clear_soft_overflow(self) -> None:

@@ -156,14 +156,18 @@ class RouteTransport:
         self.yaw_rate = float(yaw_rate_rps)
         self.turn_tol = float(turn_tol_rad)
 
-    def advance(self, mode: np.ndarray, route: np.ndarray, nsub: int, dt: float):
+    def advance(self, mode: np.ndarray, route: np.ndarray, nsub: int, dt: float,
+                worlds: np.ndarray | None = None):
         """Advance every substep of one tick; return ``xy (nworld,nsub,2)``, ``yaw (nworld,nsub)``,
         ``progress (nworld,nsub)`` (fraction of the current route, 1.0 when complete or idle).
+        ``worlds`` (bool ``(nworld,)``, default all): only these advance; the others hold.
 
         A robot whose heading differs from the route's by more than ``turn_tol_rad`` first turns in
         place at ``yaw_rate_rps`` (no instantaneous spins when a route reverses direction)."""
         n = self.xy.shape[0]
         moving = np.isin(mode, MOVING_MODES) & (route >= 0)
+        if worlds is not None:
+            moving &= worlds
         new = moving & (route != self.route)
         self.s_m[new] = 0.0
         self.route = np.where(moving, route, self.route)

@@ -144,20 +144,22 @@ class RunGroup:
 def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "cpu", resume: bool = False,
               llm_config: dict | None = None, controller: ControllerConfig | None = None,
               gate_overrides: dict | None = None, progress: bool = True, backend_kw: dict | None = None,
-              perturbation_scale: float = 1.0) -> dict:
+              perturbation_scale: float = 1.0, stepping: str = "event") -> dict:
     """Run ``episodes`` as one batch into ``out_dir``; return a summary dict.
 
     ``perturbation_scale`` multiplies the paper's perturbation bounds (``sim/perturb.py``); 1 is
-    the paper's configuration. It is part of the run's configuration (a resume must match it)."""
+    the paper's configuration. It is part of the run's configuration (a resume must match it).
+    ``stepping``: ``"event"`` (physics only in the manipulation windows) or ``"full"`` (every
+    tick by physics, the reference); ``sim/stepping.py``."""
     return run_groups([RunGroup(list(episodes), Path(out_dir), float(perturbation_scale))], backend=backend,
                       resume=resume, llm_config=llm_config, controller=controller, gate_overrides=gate_overrides,
-                      progress=progress, backend_kw=backend_kw)[0]
+                      progress=progress, backend_kw=backend_kw, stepping=stepping)[0]
 
 
 def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = False,
                llm_config: dict | None = None, controller: ControllerConfig | None = None,
                gate_overrides: dict | None = None, progress: bool = True,
-               backend_kw: dict | None = None) -> list[dict]:
+               backend_kw: dict | None = None, stepping: str = "event") -> list[dict]:
     """Run several run directories (e.g. the perturbation scales of a sweep) as ONE batch: one
     backend, one executor, every world of every group stepped together; each record goes to its
     group's store the moment its episode ends. Returns one summary per group; the simulation
@@ -177,6 +179,9 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
             raise ConfigError(f"{RecordStore(Path(g.out_dir)).path} exists: pass --resume to continue that run, "
                               "or choose a new --out")
     controller = controller or ControllerConfig()
+    from guidefetch.sim.stepping import check_stepping
+
+    check_stepping(stepping, controller.gait)
     gates = json.loads(_core.gate_config_json()) | (gate_overrides or {})
     version = code_version()
     from guidefetch.llm.config import ClientConfig
@@ -193,7 +198,7 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
             done = store.done_keys()
             todo = [e for e in g.episodes if e.key not in done]
             config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config(), "llm": llm,
-                      "perturbation_scale": float(g.perturbation_scale)}
+                      "perturbation_scale": float(g.perturbation_scale), "stepping": stepping}
             if store.path.exists():
                 _check_resume_manifest(out, backend, config)
             write_json_atomic(out / "manifest.json", {
@@ -217,7 +222,7 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
                 it.store.append(_record(it.e, plans[it.e.key], None, it.pert, it.config, backend, 0.0, version))
         stats = {}
         if sim:
-            stats = _simulate(sim, plans, gates, controller, backend, version, progress, backend_kw or {})
+            stats = _simulate(sim, plans, gates, controller, backend, version, progress, backend_kw or {}, stepping)
         wall = time.perf_counter() - t0
         for i, s in enumerate(summaries):
             mine = [it for it in items if it.group == i]
@@ -288,6 +293,8 @@ def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
     if isinstance(old.get("config"), dict) and "perturbation_scale" not in old["config"] \
             and new_cfg.get("perturbation_scale") == 1.0:
         new_cfg.pop("perturbation_scale")   # written before the scale existed: it ran at 1
+    if isinstance(old.get("config"), dict) and "stepping" not in old["config"] and new_cfg.get("stepping") == "full":
+        new_cfg.pop("stepping")             # written before stepping modes existed: it stepped in full
     diffs = _config_diffs({"backend": old.get("backend"), "config": old.get("config")},
                           json.loads(json.dumps({"backend": backend, "config": new_cfg})))
     if diffs:
@@ -315,7 +322,7 @@ def build_batch(eps, plans, perts, controller, gates, backend_name, backend_kw):
     return be, ex
 
 
-def _simulate(items, plans, gates, controller, backend_name, version, progress, backend_kw):
+def _simulate(items, plans, gates, controller, backend_name, version, progress, backend_kw, stepping="event"):
     from tqdm import tqdm
 
     t_build = time.perf_counter()
@@ -323,15 +330,25 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
     be, ex = build_batch(eps, plans, [it.pert for it in items], controller, gates, backend_name, backend_kw)
     build_s = time.perf_counter() - t_build
     t_loop = time.perf_counter()
+    from guidefetch.sim.stepping import EventSchedule
+
     commands = ex.commands()
+    schedule = EventSchedule(len(eps)) if stepping == "event" else None
     written = np.zeros(len(eps), dtype=bool)
     bar = tqdm(total=len(eps), unit="ep", desc=f"{backend_name} x{len(eps)}", disable=not progress,
                dynamic_ncols=True, mininterval=1.0)
-    ticks = 0
+    ticks = physics_ticks = 0
     t_ep0 = time.perf_counter()
     while True:
-        snap = be.tick(commands)
-        commands = ex.step(snap)
+        if schedule is None:
+            snap = be.tick(commands)
+            commands = ex.step(snap)
+            physics_ticks += 1
+        else:
+            adv, phys = schedule.plan(commands)
+            snap = be.tick(commands, adv, phys)
+            commands = ex.step(snap, adv)
+            physics_ticks += bool(phys.any())
         ticks += 1
         finished = ~commands["active"] & ~written
         if finished.any():
@@ -344,7 +361,7 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
             bar.set_postfix(sim_s=f"{be.time_s:.0f}", active=int(commands["active"].sum()))
     bar.close()
     loop_s = time.perf_counter() - t_loop
-    return {"build_s": build_s, "loop_s": loop_s, "ticks": ticks, "world_steps": int(getattr(be, "steps_total", 0)),
+    return {"build_s": build_s, "loop_s": loop_s, "ticks": ticks, "physics_ticks": physics_ticks, "world_steps": int(getattr(be, "steps_total", 0)),
             "sim_time_s": float(be.time_s)}
 
 

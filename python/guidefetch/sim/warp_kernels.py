@@ -33,8 +33,10 @@ import math
 import warp as wp
 
 # packed command row (one float64 H2D copy per tick): see WarpBackend._pack_commands
-CMD_MODE0, CMD_MODE1, CMD_ROUTE0, CMD_ROUTE1, CMD_EL0, CMD_EL1, CMD_ACTIVE, CMD_SYNC = range(8)
-NCMD = 8
+# CMD_ACTIVE: the world advances this tick; CMD_PHYS: ... and the physics steps it (event stepping
+# leaves it out outside the manipulation window: rows are then rigid transforms of its anchor row)
+CMD_MODE0, CMD_MODE1, CMD_ROUTE0, CMD_ROUTE1, CMD_EL0, CMD_EL1, CMD_ACTIVE, CMD_SYNC, CMD_PHYS = range(9)
+NCMD = 9
 
 # executor mode codes (docs/ARCHITECTURE.md)
 M_NAVIGATE, M_MOVE, M_STAGE, M_APPROACH, M_CLOSE, M_LIFT, M_HOLD, M_CARRY, M_DONE = 1, 2, 3, 4, 5, 6, 7, 8, 10
@@ -159,14 +161,16 @@ def control_tick(
     # one thread per (world, robot): rb 0 the guider, rb 1 the fetcher (and its arm and the sync)
     w, rb = wp.tid()  # type: ignore[misc]  # warp's stubs type tid() as int; a 2-d launch gives a pair
     active = cmd[w, CMD_ACTIVE] > wp.float64(0.5)
-    if not active:
-        if rb == 0 and was_active[w] != 0:  # freeze the state reached at the end of the last active tick
+    phys = active and cmd[w, CMD_PHYS] > wp.float64(0.5)
+    if rb == 0:
+        if not phys and was_active[w] != 0:  # freeze the state reached at the end of the last stepped tick
             for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
                 frozen_qpos[w, j] = qpos[w, j]
             was_active[w] = 0
+        elif phys and was_active[w] == 0:   # stepped again: _apply_roots restores the frozen state first
+            was_active[w] = 2
+    if not active:
         return
-    if rb == 0:
-        was_active[w] = 1
     dt = par[P_DT]
     blend = par[P_BLEND]
     rate = par[P_YAWRATE]
@@ -431,13 +435,22 @@ def box_box_distance(ca: wp.vec3d, Ra: wp.mat33d, ha: wp.vec3d,
 def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
                  mocap_id: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
                  qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-                 mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat], par: wp.array[wp.float64]):
+                 mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat], par: wp.array[wp.float64],
+                 was_active: wp.array[wp.int32]):
     """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest, parked out of
     contact (``P_PARK_DZ`` > 0): both robot roots ``dz`` and the cup ``2 dz`` above their final
     poses, so a finished world makes no contacts and costs its batch no collision or solver work
     (the CPU backend does not step finished worlds at all). Nothing reads a finished world's
-    physics state: its snapshot rows repeat its last active row."""
-    if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
+    physics state: its snapshot rows repeat its last active row. Event stepping holds the worlds
+    outside their manipulation window the same way (their rows are computed, ``_rigid_row``); a
+    world stepped again resumes from its frozen state, at rest (``was_active`` 2)."""
+    if cmd[w, CMD_ACTIVE] > wp.float64(0.5) and cmd[w, CMD_PHYS] > wp.float64(0.5):
+        if k == 0 and was_active[w] == 2:
+            for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+                qpos[w, j] = frozen_qpos[w, j]
+            for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+                qvel[w, j] = wp.float32(0.0)
+            was_active[w] = 1
         for rb in range(2):
             b = rb * 7
             mid = mocap_id[rb]
@@ -489,18 +502,70 @@ def separation_now(geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat3
 
 
 @wp.func
+def _rigid_row(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
+               progress: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
+               snap: wp.array3d[wp.float64]):
+    """Row ``k`` of a world advanced without physics (``stepping.rigid_rows``): its anchor row (the
+    last simulated one) with substep ``k``'s roots and route progress; the end effector, and once
+    synchronized the cup and its grasp reference, moved rigidly with the fetcher's root. Root
+    positions pass through float32, as the physics rows read them from the mocap bodies."""
+    for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        snap[w, k, f] = anchor[w, f]
+    gx = wp.float64(wp.float32(mocap_seq[w, k, 0]))
+    gy = wp.float64(wp.float32(mocap_seq[w, k, 1]))
+    fx = wp.float64(wp.float32(mocap_seq[w, k, 7]))
+    fy = wp.float64(wp.float32(mocap_seq[w, k, 8]))
+    snap[w, k, F_GX] = gx
+    snap[w, k, F_GY] = gy
+    snap[w, k, F_FX] = fx
+    snap[w, k, F_FY] = fy
+    snap[w, k, F_GPROG] = progress[w, k, 0]
+    snap[w, k, F_FPROG] = progress[w, k, 1]
+    yaw = wp.float64(2.0) * wp.atan2(mocap_seq[w, k, 13], mocap_seq[w, k, 10])
+    dyaw = yaw - anchor_yaw[w]
+    c = wp.cos(dyaw)
+    s = wp.sin(dyaw)
+    ax = anchor[w, F_FX]
+    ay = anchor[w, F_FY]
+    nmoved = 1
+    if cmd[w, CMD_SYNC] > wp.float64(0.5):
+        nmoved = 3
+    for i in range(nmoved):
+        f = F_EE
+        if i == 1:
+            f = F_OBJ
+        elif i == 2:
+            f = F_REF
+        rx = anchor[w, f] - ax
+        ry = anchor[w, f + 1] - ay
+        snap[w, k, f] = fx + c * rx - s * ry
+        snap[w, k, f + 1] = fy + s * rx + c * ry
+    if nmoved == 3:
+        q = quat_mul64(yaw_quat64(dyaw), wp.vec4d(anchor[w, F_OBJQ], anchor[w, F_OBJQ + 1], anchor[w, F_OBJQ + 2],
+                                                  anchor[w, F_OBJQ + 3]))
+        for j in range(4):
+            snap[w, k, F_OBJQ + j] = q[j]
+
+
+@wp.func
 def _snapshot_row(w: int, k: int, cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3],
                   xquat: wp.array2d[wp.quat], site_xpos: wp.array2d[wp.vec3], kid: wp.array[wp.int32],
                   pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33],
                   sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64],
-                  clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
+                  clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64],
+                  mocap_seq: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64],
+                  anchor_yaw: wp.array[wp.float64]):
     """Row ``k`` of the tick's snapshot from the kinematics and contacts of substep ``k`` -- what
     the CPU backend's sensors read there (CpuBackend.tick; the sensors are listed in
     ``sim/model.py``): frame positions and the cup's orientation straight from ``xpos`` /
     ``xquat`` / ``site_xpos``, the pad contacts from :func:`pad_contacts`, the separation from the
-    step's geom poses (:func:`separation`). Then the pad flags are cleared for the next step."""
-    if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
-        snap[w, k, F_TIME] = clock[0] + par[P_DT] * wp.float64(k + 1)
+    step's geom poses (:func:`separation`); worlds advanced without physics get
+    :func:`_rigid_row`. Then the pad flags are cleared for the next step."""
+    if cmd[w, CMD_ACTIVE] > wp.float64(0.5) and cmd[w, CMD_PHYS] < wp.float64(0.5):
+        _rigid_row(w, k, cmd, mocap_seq, progress, anchor, anchor_yaw, snap)
+        snap[w, k, F_TIME] = clock[w] + par[P_DT] * wp.float64(k + 1)
+    elif cmd[w, CMD_ACTIVE] > wp.float64(0.5):
+        snap[w, k, F_TIME] = clock[w] + par[P_DT] * wp.float64(k + 1)
         g = xpos[w, kid[KID_GROOT]]
         f = xpos[w, kid[KID_FROOT]]
         snap[w, k, F_GX] = wp.float64(g[0])
@@ -556,15 +621,21 @@ def _tick_end(w: int, cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64]
               sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
               obj_qadr: int, obj_dadr: int, nsub: int,
               qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-              snap: wp.array3d[wp.float64]):
+              snap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64]):
     """Object synchronized to the end effector after the last substep (CpuBackend._sync); frozen
-    worlds repeat their last row in every substep row."""
+    worlds repeat their last row in every substep row; a world the physics stepped keeps its
+    last row as its anchor (``_rigid_row``)."""
     last = nsub - 1
     if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
         for k in range(last):
             for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
                 snap[w, k, f] = snap[w, last, f]
         return
+    if cmd[w, CMD_PHYS] < wp.float64(0.5):
+        return
+    for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        anchor[w, f] = snap[w, last, f]
+    anchor_yaw[w] = t_yaw[w, 1]
     if cmd[w, CMD_SYNC] < wp.float64(0.5):
         return
     yaw = t_yaw[w, 1]
@@ -591,20 +662,23 @@ def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64]
                   kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3],
                   geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d],
                   progress: wp.array3d[wp.float64],
-                  clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64]):
+                  clock: wp.array[wp.float64], par: wp.array[wp.float64], rows_mocap: wp.array3d[wp.float64],
+                  anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
+                  was_active: wp.array[wp.int32], snap: wp.array3d[wp.float64]):
     """Between two physics steps, one launch: snapshot row ``k - 1`` from the sensors of the step
     just taken (none for ``k = 0``), then substep ``k``'s root poses."""
     w = wp.tid()
     if k > 0:
         _snapshot_row(w, k - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
-                      progress, clock, par, snap)
-    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat, par)
+                      progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
+    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat, par, was_active)
 
 
 @wp.kernel
 def tick_finish(cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat],
                 site_xpos: wp.array2d[wp.vec3], kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32],
                 sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
+                rows_mocap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
                 t_yaw: wp.array2d[wp.float64], sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
                 obj_qadr: int, obj_dadr: int, nsub: int,
                 qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32], snap: wp.array3d[wp.float64]):
@@ -612,11 +686,32 @@ def tick_finish(cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3], xquat: w
     sync, frozen rows)."""
     w = wp.tid()
     _snapshot_row(w, nsub - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
-                  progress, clock, par, snap)
-    _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap)
+                  progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
+    _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap, anchor, anchor_yaw)
 
 
 @wp.kernel
-def advance_clock(clock: wp.array[wp.float64], par: wp.array[wp.float64], nsub: int):
-    """Mission clock: ``time_s = t[-1]`` with ``t = time_s + dt * arange(1, nsub + 1)`` (CPU)."""
-    clock[0] = clock[0] + par[P_DT] * wp.float64(nsub)
+def advance_clock(cmd: wp.array2d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64], nsub: int):
+    """Each world's mission clock, for the worlds advanced this tick: ``time_s = t[-1]`` with
+    ``t = time_s + dt * arange(1, nsub + 1)`` (CPU)."""
+    w = wp.tid()
+    if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
+        clock[w] = clock[w] + par[P_DT] * wp.float64(nsub)
+
+
+@wp.kernel
+def settled_anchor(xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat], site_xpos: wp.array2d[wp.vec3],
+                   kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3],
+                   geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d],
+                   progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
+                   rows_mocap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64],
+                   anchor_yaw: wp.array[wp.float64], t_yaw: wp.array2d[wp.float64],
+                   cmd: wp.array2d[wp.float64], snap: wp.array3d[wp.float64]):
+    """After stabilization: every world's anchor row from the last settled step (``cmd`` marks every
+    world active and stepped; row 0 of ``snap`` is scratch)."""
+    w = wp.tid()
+    _snapshot_row(w, 0, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
+                  progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
+    for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        anchor[w, f] = snap[w, 0, f]
+    anchor_yaw[w] = t_yaw[w, 1]

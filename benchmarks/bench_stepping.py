@@ -1,0 +1,90 @@
+"""Event against full stepping on the same episodes, in one process on one machine.
+
+    python benchmarks/bench_stepping.py --scenes home,supermarket,hospital --seeds 30 --out runs/stepping
+    python benchmarks/bench_stepping.py --backend warp --seeds 60 --out runs/stepping_warp
+
+Runs the scripted episodes once per mode (``OUT/event``, ``OUT/full``: ordinary run directories),
+then prints each mode's wall times (end to end: plans, model build, stabilization and the mission
+loop; and the loop alone), its ticks and its physics steps (world-steps, and batched steps: the
+ticks that stepped physics times ``nsub``, the floor a latency-bound GPU pays), and the record
+comparison of ``sim/stepping.compare_records`` (verdicts, first failed gates, makespans to the
+substep, gate measurements within 50 µm and 0.05°). Writes ``OUT/report.json``. Exit status 1
+when any episode differs.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def _read(path: Path) -> dict[str, dict]:
+    with open(path) as f:
+        return {r["episode_id"]: r for r in (json.loads(x) for x in f if x.strip())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenes", default="home,supermarket,hospital")
+    ap.add_argument("--seeds", default="30")
+    ap.add_argument("--schedules", default="sequential,parallel")
+    ap.add_argument("--backend", default="cpu", choices=["cpu", "warp"])
+    ap.add_argument("--modes", default="event,full", help="stepping modes to run, in this order")
+    ap.add_argument("--threads", type=int, default=None, help="CPU backend threads (default: all cores)")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+
+    from guidefetch.runs import episode_list
+    from guidefetch.sim import constants as C
+    from guidefetch.sim.runner import run_batch
+    from guidefetch.sim.stepping import compare_records
+
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()):
+        print(f"--out {out}: expected a new or empty directory, found files", file=sys.stderr)
+        return 2
+    eps = episode_list(args.scenes, args.seeds, "scripted", args.schedules)
+    kw = {"nthread": args.threads} if args.backend == "cpu" and args.threads else {}
+    rep = {"episodes": len(eps), "backend": args.backend, "scenes": args.scenes, "seeds": args.seeds,
+           "schedules": args.schedules, "machine": f"{platform.node()} {platform.processor() or platform.machine()}",
+           "cores": __import__("os").cpu_count(), "date": time.strftime("%Y-%m-%d"), "modes": {}}
+    try:
+        rep["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                       check=False).stdout.strip() or None
+    except OSError:
+        rep["commit"] = None
+    for mode in args.modes.split(","):
+        t0 = time.perf_counter()
+        s = run_batch(eps, out / mode, backend=args.backend, stepping=mode, progress=not args.no_progress,
+                      backend_kw=kw)
+        wall = time.perf_counter() - t0
+        rep["modes"][mode] = {"wall_s": wall, **{k: s.get(k) for k in ("build_s", "loop_s", "ticks", "world_steps",
+                                                                       "physics_ticks", "sim_time_s")}}
+        m = rep["modes"][mode]
+        print(f"{mode:>5}: {len(eps)} episodes in {wall:.1f} s end to end (loop {m['loop_s']:.1f} s, "
+              f"{m['ticks']} ticks, {m['physics_ticks']} with physics, {m['world_steps']} world-steps)", flush=True)
+    code = 0
+    if {"event", "full"} <= set(rep["modes"]):
+        cmp = compare_records(_read(out / "event" / "records.jsonl"), _read(out / "full" / "records.jsonl"),
+                              C.TIMESTEP_S)
+        rep["comparison"] = cmp
+        e, f = rep["modes"]["event"], rep["modes"]["full"]
+        print(f"speed-up: {f['wall_s'] / e['wall_s']:.2f}x end to end, {f['loop_s'] / e['loop_s']:.2f}x loop; "
+              f"physics steps {e['world_steps'] / max(f['world_steps'], 1):.3f} of full")
+        print(f"records: {cmp['episodes'] - len(cmp['mismatched'])}/{cmp['episodes']} agree; largest |event - full|:")
+        for k, v in sorted(cmp["max_abs"].items()):
+            print(f"  {k:34s} {v:.3g}")
+        for m in cmp["mismatched"][:10]:
+            print(f"  MISMATCH {m['episode_id']}: {'; '.join(m['problems'][:4])}")
+        code = 1 if cmp["mismatched"] or cmp["only_event"] or cmp["only_full"] else 0
+    (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
