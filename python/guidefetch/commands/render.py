@@ -1,7 +1,9 @@
 """``guidefetch render``: an offscreen video of one recorded episode.
 
 The episode is re-executed deterministically on the CPU backend from its run record (same plan,
-perturbation and configuration), frames are rendered offscreen with MuJoCo (``MUJOCO_GL=egl``
+perturbation, configuration and stepping mode: with event stepping the manipulation window is
+re-simulated and every other frame computed, the cup placed at the row's pose and the legs at
+their gait targets), frames are rendered offscreen with MuJoCo (``MUJOCO_GL=egl``
 by default; ``osmesa`` also works) and written as MP4 (imageio-ffmpeg). The re-run's verdict is
 compared with the record's and a mismatch is reported.
 """
@@ -74,6 +76,10 @@ def render_episode(rec: dict, args):
     ex = _core.Executor([compiled], [rec["schedule"]], [ids["pickup"]], [ids["final"]], [ids["object"]],
                         json.dumps(cfg["gates"]), np.ascontiguousarray(be.route_end_xy()), be.dt_s)
     be.stabilize()
+    from guidefetch.sim.stepping import EventSchedule
+
+    schedule = EventSchedule(1) if cfg.get("stepping", "full") == "event" else None
+    F = be.fields
     m = be.models[0]
     d = mujoco.MjData(m)
     renderer = mujoco.Renderer(m, height=args.height, width=args.width)
@@ -86,13 +92,26 @@ def render_episode(rec: dict, args):
     commands = ex.commands()
     look = np.zeros(3)
     while not ex.done():
-        be.tick(commands)
-        commands = ex.step(be.last_snapshot)
+        phys = np.ones(1, dtype=bool)
+        if schedule is None:
+            be.tick(commands)
+            commands = ex.step(be.last_snapshot)
+        else:
+            adv, phys = schedule.plan(commands)
+            be.tick(commands, adv, phys)
+            commands = ex.step(be.last_snapshot, adv)
         k += 1
         if k % every == 0:
             mujoco.mj_setState(m, d, be.state[0], SPEC_STATE)
             d.mocap_pos[:] = be._mpos[0, -1]
             d.mocap_quat[:] = be._mquat[0, -1]
+            if not phys[0]:      # a computed frame: the cup where the row has it, legs at their targets
+                row = be.last_snapshot[0, -1]
+                a = be.ix.obj_qadr
+                d.qpos[a:a + 3] = row[F["object_x"]:F["object_z"] + 1]
+                d.qpos[a + 3:a + 7] = row[F["object_qw"]:F["object_qz"] + 1]
+                for r in ("guider", "fetcher"):
+                    d.qpos[be.ix.leg_qadr[r]] = be.ctrl[0, be.ix.leg_act[r]]
             mujoco.mj_forward(m, d)
             # follow the midpoint of the active robots, smoothed
             pts = [d.xpos[m.body("fetcher_root").id]]

@@ -414,6 +414,8 @@ class WarpBackend:
         self.sync_q = A(np.zeros((n, 4)))
         self.was_active = A(np.ones(n, np.int32), i32)
         self.frozen_qpos = wp.zeros((n, self.mjm.nq), dtype=wp.float32, device=dev)
+        self.frozen_qvel = wp.zeros((n, self.mjm.nv), dtype=wp.float32, device=dev)
+        self.frozen_qacc = wp.zeros((n, self.mjm.nv), dtype=wp.float32, device=dev)
         self.mocap_seq = A(np.zeros((n, ns, 14)))
         self.progress = A(np.ones((n, ns, 2)))
         self.clock = A(np.zeros(n))                 # each world's mission clock
@@ -499,13 +501,14 @@ class WarpBackend:
         for k in range(ns):
             wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
                                                        self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
-                                                       *snap_in, self.was_active, self.snap_dev])
+                                                       *snap_in, self.was_active, self.frozen_qvel,
+                                                       self.frozen_qacc, d.qacc_warmstart, self.snap_dev])
             if physics:
                 self.mjw.step(self.m, d)
             wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts_in)
         wp.launch(WK.tick_finish, dim=n, inputs=[self.cmd_dev, *snap_in, self.t_yaw, self.sync_rel, self.sync_q,
                                                  self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel,
-                                                 self.snap_dev])
+                                                 self.snap_dev, d.qacc_warmstart, self.frozen_qvel, self.frozen_qacc])
         wp.launch(WK.advance_clock, dim=n, inputs=[self.cmd_dev, self.clock, self.par, ns])
         wp.copy(self.snap_host, self.snap_dev)
         wp.copy(self.overflow_host, d.overflow)
@@ -570,7 +573,8 @@ class WarpBackend:
             wp.launch(WK.settled_anchor, dim=self.nworld, inputs=[
                 d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
                 self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw,
-                self.t_yaw, wp.array(settle, dtype=wp.float64), self.snap_dev])
+                self.t_yaw, wp.array(settle, dtype=wp.float64), self.snap_dev, d.qvel, d.qacc_warmstart,
+                self.frozen_qvel, self.frozen_qacc])
             wp.synchronize_device(self.device)
 
     def _pack_commands(self, commands: dict[str, np.ndarray], adv: np.ndarray | None = None,

@@ -436,20 +436,23 @@ def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.arra
                  mocap_id: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
                  qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
                  mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat], par: wp.array[wp.float64],
-                 was_active: wp.array[wp.int32]):
+                 was_active: wp.array[wp.int32], frozen_qvel: wp.array2d[wp.float32],
+                 frozen_qacc: wp.array2d[wp.float32], qacc_warmstart: wp.array2d[wp.float32]):
     """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest, parked out of
     contact (``P_PARK_DZ`` > 0): both robot roots ``dz`` and the cup ``2 dz`` above their final
     poses, so a finished world makes no contacts and costs its batch no collision or solver work
     (the CPU backend does not step finished worlds at all). Nothing reads a finished world's
     physics state: its snapshot rows repeat its last active row. Event stepping holds the worlds
     outside their manipulation window the same way (their rows are computed, ``_rigid_row``); a
-    world stepped again resumes from its frozen state, at rest (``was_active`` 2)."""
+    world stepped again resumes from the state it was frozen in (``was_active`` 2): positions,
+    velocities and the solver's warm start, as its last stepped tick left them."""
     if cmd[w, CMD_ACTIVE] > wp.float64(0.5) and cmd[w, CMD_PHYS] > wp.float64(0.5):
         if k == 0 and was_active[w] == 2:
             for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
                 qpos[w, j] = frozen_qpos[w, j]
             for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-                qvel[w, j] = wp.float32(0.0)
+                qvel[w, j] = frozen_qvel[w, j]
+                qacc_warmstart[w, j] = frozen_qacc[w, j]
             was_active[w] = 1
         for rb in range(2):
             b = rb * 7
@@ -621,7 +624,9 @@ def _tick_end(w: int, cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64]
               sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
               obj_qadr: int, obj_dadr: int, nsub: int,
               qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-              snap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64]):
+              snap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
+              qacc_warmstart: wp.array2d[wp.float32], frozen_qvel: wp.array2d[wp.float32],
+              frozen_qacc: wp.array2d[wp.float32]):
     """Object synchronized to the end effector after the last substep (CpuBackend._sync); frozen
     worlds repeat their last row in every substep row; a world the physics stepped keeps its
     last row as its anchor (``_rigid_row``)."""
@@ -637,6 +642,7 @@ def _tick_end(w: int, cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64]
         anchor[w, f] = snap[w, last, f]
     anchor_yaw[w] = t_yaw[w, 1]
     if cmd[w, CMD_SYNC] < wp.float64(0.5):
+        _keep_dynamics(w, qvel, qacc_warmstart, frozen_qvel, frozen_qacc)
         return
     yaw = t_yaw[w, 1]
     c = wp.cos(yaw)
@@ -651,6 +657,17 @@ def _tick_end(w: int, cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64]
         qpos[w, obj_qadr + 3 + j] = wp.float32(q[j])
     for j in range(6):
         qvel[w, obj_dadr + j] = wp.float32(0.0)
+    _keep_dynamics(w, qvel, qacc_warmstart, frozen_qvel, frozen_qacc)
+
+
+@wp.func
+def _keep_dynamics(w: int, qvel: wp.array2d[wp.float32], qacc_warmstart: wp.array2d[wp.float32],
+                   frozen_qvel: wp.array2d[wp.float32], frozen_qacc: wp.array2d[wp.float32]):
+    """The velocities and warm start a stepped world ends its tick with (restored if it is frozen
+    and later stepped again, ``_apply_roots``; its positions are frozen by ``control_tick``)."""
+    for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        frozen_qvel[w, j] = qvel[w, j]
+        frozen_qacc[w, j] = qacc_warmstart[w, j]
 
 
 @wp.kernel
@@ -664,14 +681,17 @@ def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64]
                   progress: wp.array3d[wp.float64],
                   clock: wp.array[wp.float64], par: wp.array[wp.float64], rows_mocap: wp.array3d[wp.float64],
                   anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
-                  was_active: wp.array[wp.int32], snap: wp.array3d[wp.float64]):
+                  was_active: wp.array[wp.int32], frozen_qvel: wp.array2d[wp.float32],
+                  frozen_qacc: wp.array2d[wp.float32], qacc_warmstart: wp.array2d[wp.float32],
+                  snap: wp.array3d[wp.float64]):
     """Between two physics steps, one launch: snapshot row ``k - 1`` from the sensors of the step
     just taken (none for ``k = 0``), then substep ``k``'s root poses."""
     w = wp.tid()
     if k > 0:
         _snapshot_row(w, k - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
                       progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
-    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat, par, was_active)
+    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat, par, was_active,
+                 frozen_qvel, frozen_qacc, qacc_warmstart)
 
 
 @wp.kernel
@@ -681,13 +701,16 @@ def tick_finish(cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3], xquat: w
                 rows_mocap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
                 t_yaw: wp.array2d[wp.float64], sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
                 obj_qadr: int, obj_dadr: int, nsub: int,
-                qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32], snap: wp.array3d[wp.float64]):
+                qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32], snap: wp.array3d[wp.float64],
+                qacc_warmstart: wp.array2d[wp.float32], frozen_qvel: wp.array2d[wp.float32],
+                frozen_qacc: wp.array2d[wp.float32]):
     """After the last physics step, one launch: its snapshot row, then the tick's end (object
     sync, frozen rows)."""
     w = wp.tid()
     _snapshot_row(w, nsub - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
                   progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
-    _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap, anchor, anchor_yaw)
+    _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap, anchor, anchor_yaw,
+              qacc_warmstart, frozen_qvel, frozen_qacc)
 
 
 @wp.kernel
@@ -706,12 +729,15 @@ def settled_anchor(xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat], site_x
                    progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
                    rows_mocap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64],
                    anchor_yaw: wp.array[wp.float64], t_yaw: wp.array2d[wp.float64],
-                   cmd: wp.array2d[wp.float64], snap: wp.array3d[wp.float64]):
+                   cmd: wp.array2d[wp.float64], snap: wp.array3d[wp.float64], qvel: wp.array2d[wp.float32],
+                   qacc_warmstart: wp.array2d[wp.float32], frozen_qvel: wp.array2d[wp.float32],
+                   frozen_qacc: wp.array2d[wp.float32]):
     """After stabilization: every world's anchor row from the last settled step (``cmd`` marks every
-    world active and stepped; row 0 of ``snap`` is scratch)."""
+    world active and stepped; row 0 of ``snap`` is scratch), and its velocities and warm start."""
     w = wp.tid()
     _snapshot_row(w, 0, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
                   progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
     for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
         anchor[w, f] = snap[w, 0, f]
     anchor_yaw[w] = t_yaw[w, 1]
+    _keep_dynamics(w, qvel, qacc_warmstart, frozen_qvel, frozen_qacc)
