@@ -364,6 +364,43 @@ def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
 
 
 @pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_event_stepped_rows_match_the_cpu_backend():
+    """Event stepping's masks on both backends, tick by tick: worlds advanced without physics
+    (rigid rows from their anchors, on the device by ``_rigid_row``), worlds held (not advanced,
+    each on its own clock), and worlds the physics steps again after being frozen (``_apply_roots``
+    restores the frozen state). Every row of every advanced world must equal the CPU backend's."""
+    from guidefetch import _core
+    from guidefetch.sim import controllers as K
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_cpu import CpuBackend
+    from guidefetch.sim.backend_warp import WarpBackend
+    from guidefetch.sim.perturb import perturbation
+
+    ws = [WorldSpec("home", "parallel", perturbation("home", 0)),
+          WorldSpec("hospital", "parallel", perturbation("hospital", 1))]
+    gates = json.loads(_core.gate_config_json())
+    wb, cb = WarpBackend(ws, device="cpu"), CpuBackend(ws)
+    for b in (wb, cb):
+        b.set_executor_config(gates)
+        b.stabilize()
+    n_adv = np.zeros(2, int)
+    for t in range(30):
+        adv = np.array([True, not 12 <= t < 16])
+        phys = np.array([t < 5 or 15 <= t < 20, t >= 10])
+        el = n_adv * wb.dt_s * wb.nsub
+        cmd = {"mode": np.tile(np.array([[K.NAVIGATE, K.CARRY]], np.int32), (2, 1)),
+               "route": np.zeros((2, 2), np.int32), "mode_elapsed_s": np.stack([el, el], 1),
+               "active": np.array([True, True]), "sync_object": np.array([t >= 3, t >= 5])}
+        w, c = wb.tick(cmd, adv, phys).copy(), cb.tick(cmd, adv, phys).copy()
+        n_adv += adv
+        for i in np.nonzero(adv)[0]:
+            np.testing.assert_allclose(w[i], c[i], atol=1e-4, err_msg=f"tick {t} world {i} (physics {phys[i]})")
+    np.testing.assert_array_equal(wb.time_w, cb.time_w)
+    np.testing.assert_array_equal(wb.clock.numpy(), cb.time_w)          # the device clocks too
+    np.testing.assert_allclose(cb.time_w, [30 * 0.02, 26 * 0.02])       # world 1 held for 4 ticks
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
 def test_finished_world_is_parked_out_of_contact_and_nothing_observable_changes():
     """World 1 finishes at tick 4 with its cup resting on the support (contacts). Parked (the
     default), it makes no contact afterwards, so it costs the batch no collision or solver work;

@@ -178,8 +178,9 @@ def control_tick(
 
     # --- object sync capture (CpuBackend._sync, "new" branch): previous tick's last row, yaw_prev
     # (the fetcher's thread, before it moves the fetcher's yaw below)
+    # (physics ticks only, as CpuBackend._sync: a world advanced without physics is carried by its rows)
     sync = cmd[w, CMD_SYNC] > wp.float64(0.5)
-    if rb == 1 and sync and was_sync[w] == 0:
+    if rb == 1 and phys and sync and was_sync[w] == 0:
         last = nsub - 1
         yp = t_yaw[w, 1]
         rx = snap[w, last, F_OBJ + 0] - snap[w, last, F_EE + 0]
@@ -194,7 +195,7 @@ def control_tick(
         q = quat_mul64(yaw_quat64(-yp), oq)
         for j in range(4):
             sync_q[w, j] = q[j]
-    if rb == 1:
+    if rb == 1 and phys:
         if sync:
             was_sync[w] = 1
         else:
