@@ -8,8 +8,11 @@ then prints each mode's wall times (end to end: plans, model build, stabilizatio
 loop; and the loop alone), its ticks and its physics steps (world-steps, and batched steps: the
 ticks that stepped physics times ``nsub``, the floor a latency-bound GPU pays), and the record
 comparison of ``sim/stepping.compare_records`` (verdicts, first failed gates, makespans to the
-substep, gate measurements within 50 µm and 0.05°). Writes ``OUT/report.json``. Exit status 1
-when any episode differs.
+substep, gate measurements within 50 µm and 0.05°). ``--floor`` also measures the batched physics
+step latency of the same number of settled worlds (``guidefetch bench --physics-only``) and prints
+each mode's physics floor (its physics ticks x nsub x that latency) and loop / floor.
+``--warmup`` first runs one episode per mode into ``OUT/warmup`` (kernel loads, graph capture),
+so the timed runs are warm. Writes ``OUT/report.json``. Exit status 1 when any episode differs.
 """
 from __future__ import annotations
 
@@ -36,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--modes", default="event,full", help="stepping modes to run, in this order")
     ap.add_argument("--threads", type=int, default=None, help="CPU backend threads (default: all cores)")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--floor", action="store_true", help="measure the batched physics step latency (floor)")
+    ap.add_argument("--warmup", action="store_true", help="one untimed episode per mode first")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
 
@@ -58,6 +63,16 @@ def main(argv: list[str] | None = None) -> int:
                                        check=False).stdout.strip() or None
     except OSError:
         rep["commit"] = None
+    if args.warmup:
+        for mode in args.modes.split(","):
+            run_batch(eps[:1], out / "warmup" / mode, backend=args.backend, stepping=mode, progress=False, backend_kw=kw)
+    lat = None
+    if args.floor:
+        from guidefetch.commands.bench import bench_one
+
+        lat = bench_one(args.backend, len(eps), physics_only=True, backend_kw=kw)["physics_step_latency_s"]
+        rep["physics_step_latency_s"] = lat
+        print(f"batched physics step of {len(eps)} settled worlds: {lat * 1e6:.1f} us", flush=True)
     for mode in args.modes.split(","):
         t0 = time.perf_counter()
         s = run_batch(eps, out / mode, backend=args.backend, stepping=mode, progress=not args.no_progress,
@@ -66,8 +81,12 @@ def main(argv: list[str] | None = None) -> int:
         rep["modes"][mode] = {"wall_s": wall, **{k: s.get(k) for k in ("build_s", "loop_s", "ticks", "world_steps",
                                                                        "physics_ticks", "sim_time_s")}}
         m = rep["modes"][mode]
+        if lat is not None:
+            m["physics_floor_s"] = m["physics_ticks"] * s["nsub"] * lat if "nsub" in s else None
         print(f"{mode:>5}: {len(eps)} episodes in {wall:.1f} s end to end (loop {m['loop_s']:.1f} s, "
-              f"{m['ticks']} ticks, {m['physics_ticks']} with physics, {m['world_steps']} world-steps)", flush=True)
+              f"{m['ticks']} ticks, {m['physics_ticks']} with physics, {m['world_steps']} world-steps)"
+              + (f"; physics floor {m['physics_floor_s']:.2f} s, loop / floor {m['loop_s'] / m['physics_floor_s']:.2f}"
+                 if m.get("physics_floor_s") else ""), flush=True)
     code = 0
     if {"event", "full"} <= set(rep["modes"]):
         cmp = compare_records(_read(out / "event" / "records.jsonl"), _read(out / "full" / "records.jsonl"),

@@ -6,6 +6,10 @@ executor owns every decision. One control tick is::
     snapshot = backend.tick(commands)      # (nworld, nsub, NFIELD) float64, every substep
     commands = executor.step(snapshot)     # dict of (nworld, ...) arrays
 
+or, event-stepped (``sim/stepping.py``), ``backend.tick(commands, advance, physics)`` and
+``executor.step(snapshot, advance)``: only the worlds in ``advance`` move on (each keeps its own
+clock), and only those in ``physics`` are stepped by physics; the others get computed rows.
+
 Arrays always carry a leading ``nworld`` axis; there is no per-world Python in ``tick``.
 Worlds whose ``commands["active"]`` is False are frozen: not stepped, their snapshot rows
 repeat the last values (the executor skips them anyway).
@@ -42,8 +46,10 @@ class Backend(Protocol):
     def stabilize(self) -> None:
         """Settle all worlds (robots standing, object on its support); mission clock starts after."""
 
-    def tick(self, commands: dict[str, np.ndarray]) -> np.ndarray:
-        """Apply one control tick (``nsub`` physics substeps) and return the snapshot."""
+    def tick(self, commands: dict[str, np.ndarray], advance: np.ndarray | None = None,
+             physics: np.ndarray | None = None) -> np.ndarray:
+        """Apply one control tick (``nsub`` substeps) to the active worlds in ``advance`` (default
+        all), by physics for those in ``physics`` (default all advanced), and return the snapshot."""
 
     # Path lengths are not a backend concern: the Rust executor measures them from the snapshots.
 

@@ -18,11 +18,17 @@ One control tick (``tick``)::
     host: pack executor commands -> pinned (nworld, 8) float64; launch the tick graph; synchronize
     graph: H2D commands, control_tick (transport, gait, arm, sync capture)
            nsub x [substep_begin (snapshot row k-1 | mocap of k, frozen hold), mjw.step, pad_contacts]
-           tick_finish (last snapshot row, object sync, frozen rows), advance_clock,
+           tick_finish (last snapshot row, object sync, frozen rows, anchors), advance_clock,
            D2H snapshot (nworld, nsub, NFIELD) float64 -> pinned numpy view -> executor
 
 The device model carries no sensors (:func:`_strip_visual`): the snapshot rows read what the CPU
 backend's sensors read from the step's kinematics and contacts, and compute the separation.
+
+Event stepping (``sim/stepping.py``) marks per tick which worlds advance (``CMD_ACTIVE``) and
+which of those the physics steps (``CMD_PHYS``); the others get rigid rows from their anchors
+(``_rigid_row``), and a tick that steps no world launches the graph captured without the physics
+steps. Worlds the physics does not step are held as finished worlds are (below) and resume from
+the positions, velocities and warm start they were frozen with; each world keeps its own clock.
 
 Finished worlds (``active`` False) are held at their final state by ``substep_begin``, parked
 out of contact (robots ``constants.WARP_PARK_DZ_M`` up, the cup twice that) so they cost the

@@ -361,7 +361,8 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
             bar.set_postfix(sim_s=f"{be.time_s:.0f}", active=int(commands["active"].sum()))
     bar.close()
     loop_s = time.perf_counter() - t_loop
-    return {"build_s": build_s, "loop_s": loop_s, "ticks": ticks, "physics_ticks": physics_ticks, "world_steps": int(getattr(be, "steps_total", 0)),
+    return {"build_s": build_s, "loop_s": loop_s, "ticks": ticks, "physics_ticks": physics_ticks, "nsub": be.nsub,
+            "world_steps": int(getattr(be, "steps_total", 0)),
             "sim_time_s": float(be.time_s)}
 
 

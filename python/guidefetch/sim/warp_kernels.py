@@ -21,10 +21,12 @@ Mirrored functions (keep in step with their CPU counterparts):
                              the row reads the step's kinematics (``xpos``, ``xquat``,
                              ``site_xpos``), the pad contacts flagged by :func:`pad_contacts`, and
                              the separation computed by :func:`box_box_distance`
+- :func:`_rigid_row`         ``stepping.rigid_rows``: the rows of worlds advanced without physics
 
 Launches per tick: ``control_tick``; per substep ``k`` ``substep_begin`` (snapshot row ``k - 1``,
 root poses of ``k``), the physics step and ``pad_contacts``; ``tick_finish`` (last row, object
-sync, frozen rows); ``advance_clock``.
+sync, frozen rows, anchors); ``advance_clock`` (one clock per world). A tick that steps no world
+(event stepping outside every window) runs the same launches without the physics steps.
 """
 from __future__ import annotations
 
