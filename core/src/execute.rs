@@ -304,6 +304,8 @@ pub struct Executor {
     w_lift_frames_seen: Vec<u32>,
     w_hold: Vec<HoldWindow>,
     w_hold_evaluated: Vec<bool>,
+    w_trace: Vec<HoldTrace>,
+    w_trace_frames: Vec<u32>,
     w_terminal: Vec<[bool; 6]>,
     w_first_failed: Vec<Option<&'static str>>,
     w_failed_checks: Vec<Vec<&'static str>>,
@@ -379,6 +381,8 @@ impl Executor {
             w_lift_frames_seen: vec![0; nworld],
             w_hold: vec![HoldWindow::default(); nworld],
             w_hold_evaluated: vec![false; nworld],
+            w_trace: vec![HoldTrace { every_frames: TRACE_EVERY_FRAMES, ..HoldTrace::default() }; nworld],
+            w_trace_frames: vec![0; nworld],
             w_terminal: vec![[false; 6]; nworld],
             w_first_failed: vec![None; nworld],
             w_failed_checks: vec![Vec::new(); nworld],
@@ -878,6 +882,7 @@ impl Executor {
                 self.w_lift_frames_seen[w] += 1;
                 let rise = gates::rise_m(row[field::OBJECT_Z], self.w_z0[w]);
                 self.w_peak_rise_m[w] = max_nan(self.w_peak_rise_m[w], rise);
+                self.trace(w, t, row, rise, false);
                 if self.rb_phase_frames[rb] >= self.lift_frames {
                     if gates::lift_passes(self.w_peak_rise_m[w], &self.cfg) {
                         self.w_terminal[w][B_LIFT] = true;
@@ -902,6 +907,7 @@ impl Executor {
                     gates::tilt_deg(row[q], row[q + 1], row[q + 2], row[q + 3]),
                     grasp_ref_distance(row),
                 );
+                self.trace(w, t, row, rise, self.rb_phase_frames[rb] >= self.hold_frames);
                 if self.rb_phase_frames[rb] >= self.hold_frames {
                     self.w_hold_evaluated[w] = true;
                     let verdict = self.w_hold[w].verdict(&self.cfg);
@@ -919,6 +925,23 @@ impl Executor {
             }
             Mode::Idle | Mode::Parked | Mode::Done => Event::None,
         }
+    }
+
+    /// One lift/hold frame into world `w`'s trace (every `TRACE_EVERY_FRAMES`-th, and `last`).
+    fn trace(&mut self, w: usize, t: f64, row: &[f64], rise: f64, last: bool) {
+        let k = self.w_trace_frames[w];
+        self.w_trace_frames[w] += 1;
+        if k % TRACE_EVERY_FRAMES != 0 && !last {
+            return;
+        }
+        let q = field::OBJECT_QW;
+        let round = |x: f64, scale: f64| (x * scale).round() / scale;
+        let tr = &mut self.w_trace[w];
+        tr.t_s.push(round(t, 1e6));
+        tr.rise_m.push(round(rise, 1e7));
+        tr.tilt_deg.push(round(gates::tilt_deg(row[q], row[q + 1], row[q + 2], row[q + 3]), 1e5));
+        tr.grasp_ref_distance_m.push(round(grasp_ref_distance(row), 1e7));
+        tr.bilateral_contact.push(gates::bilateral_contact(row[field::STATOR_CONTACT], row[field::JAW_CONTACT]));
     }
 
     #[inline]
@@ -1165,6 +1188,7 @@ impl Executor {
                 fetcher_pickup_final: seg(4),
             },
             mode_transitions: self.w_transitions[w].clone(),
+            hold_trace: (!self.w_trace[w].t_s.is_empty()).then(|| self.w_trace[w].clone()),
         }
     }
 }
@@ -1208,7 +1232,10 @@ pub struct ActionResult {
 
 // Terminal booleans, lift/hold measurements, paths and segments are the run record's own types,
 // so a world result copies into a record field for field.
-pub use crate::record::{LiftMeasurements, PathsM, SegmentsM, Terminal};
+pub use crate::record::{HoldTrace, LiftMeasurements, PathsM, SegmentsM, Terminal};
+
+/// The lift/hold trace keeps every `TRACE_EVERY_FRAMES`-th frame (the 50 Hz control rate).
+pub const TRACE_EVERY_FRAMES: u32 = 4;
 
 /// One world's execution outcome (`results_json()` element).
 #[derive(Debug, Clone, Serialize)]
@@ -1233,6 +1260,9 @@ pub struct WorldResult {
     pub paths_m: PathsM,
     pub segments_m: SegmentsM,
     pub mode_transitions: Vec<Transition>,
+    /// The lift/hold trace, field for field the run record's `hold_trace` (None before LIFT).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hold_trace: Option<HoldTrace>,
 }
 
 #[cfg(test)]

@@ -144,6 +144,21 @@ pub struct Terminal {
     pub b_delivery: bool,
 }
 
+/// Per-frame trace of the lift and hold window, every `every_frames`-th physics frame from the
+/// first LIFT frame (and always the window's last evaluated frame): mission time, object rise
+/// over its grasp-start height, tilt, grasp-reference distance and bilateral contact, the values
+/// the lift and hold gates read.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HoldTrace {
+    pub every_frames: u32,
+    pub t_s: Vec<f64>,
+    pub rise_m: Vec<f64>,
+    pub tilt_deg: Vec<f64>,
+    pub grasp_ref_distance_m: Vec<f64>,
+    pub bilateral_contact: Vec<bool>,
+}
+
 /// Lift and hold measurements; a measurement not reached in the episode is `null`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -235,6 +250,10 @@ pub struct RunRecord {
     /// Controller mode changes per robot with sim timestamps (stage, approach, close, lift, ...).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mode_transitions: Option<Vec<ModeTransition>>,
+    /// Lift and hold trace (absent in records written before it was recorded, and where the
+    /// episode never reached LIFT).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_trace: Option<HoldTrace>,
     /// Registered-pose alignment of the arm: the base pose it was solved from and the IK errors
     /// (absent in records written before it was recorded, and where the fetcher never stopped).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -112,6 +112,8 @@ def _record(e: Episode, plan: PlanOutcome, result: dict | None, perturbation: di
                   "sim_time_s", "lift", "paths_m", "segments_m", "failed_action", "hold_frames",
                   "mode_transitions"):
             rec[k] = result.get(k)
+        if result.get("hold_trace") is not None:
+            rec["hold_trace"] = result["hold_trace"]
         if alignment is not None:
             rec["alignment"] = alignment
     return json.loads(_core.check_record(json.dumps(rec)))
