@@ -44,9 +44,28 @@ def default_out_dir(paths: list[str | Path]) -> Path:
     return (p if p.is_dir() else p.parent) / "tables"
 
 
+def raw_records(sources: list[Path]) -> list[dict]:
+    """Every complete record line of the loaded record files, as dicts (torn lines skipped, as
+    the loader skips them)."""
+    import json
+
+    out = []
+    for f in sources:
+        with open(f) as fh:
+            for line in fh:
+                try:
+                    out.append(json.loads(line))
+                except ValueError:
+                    continue
+    return out
+
+
 def analyze(paths: list[str | Path], *, out_dir: Path | None = None, seed: int = DEFAULT_SEED,
-            write: bool = True, with_figures: bool = True) -> AnalysisResult:
-    """Run the whole analysis; with ``write`` the tables (and figures) go to ``out_dir``."""
+            write: bool = True, with_figures: bool = True, episodes: list[str] | None = None,
+            stills: bool = True) -> AnalysisResult:
+    """Run the whole analysis; with ``write`` the tables (and figures) go to ``out_dir``.
+    ``episodes``: also a hold-trace figure of each of these episode ids; ``stills``: render the
+    outcome stills (re-simulates one episode per outcome class)."""
     caught: list[str] = []
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
@@ -65,7 +84,8 @@ def analyze(paths: list[str | Path], *, out_dir: Path | None = None, seed: int =
             t3 = time.perf_counter()
             res.timings_s["tables_io"] = t3 - t2
             if with_figures:
-                res.files += figures.all_figures(loaded.frame, out / "figures")
+                res.files += figures.all_figures(loaded.frame, out / "figures", raw_records(loaded.sources),
+                                                 episodes=episodes, stills=stills)
                 res.timings_s["figures"] = time.perf_counter() - t3
         caught = [f"{x.category.__name__}: {x.message}" for x in w]
     res.warnings = caught

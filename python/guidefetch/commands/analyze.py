@@ -14,6 +14,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME/tables of the first run)")
     p.add_argument("--seed", type=int, default=None, help="seed of the bootstrap and sign-flip draws")
     p.add_argument("--no-figures", action="store_true", help="write the tables only")
+    p.add_argument("--episode", action="append", default=[], metavar="ID",
+                   help="also draw this episode's lift/hold trace (repeatable)")
+    p.add_argument("--no-stills", action="store_true",
+                   help="skip the outcome stills (they re-simulate one episode per outcome class)")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
     p.set_defaults(func=run)
 
@@ -24,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     from guidefetch.analysis.report import analyze
 
     res = analyze(args.runs, out_dir=args.out, seed=DEFAULT_SEED if args.seed is None else args.seed,
-                  with_figures=not args.no_figures)
+                  with_figures=not args.no_figures, episodes=args.episode, stills=not args.no_stills)
     if args.json:
         print(json.dumps(res.summary(), indent=1, allow_nan=False))
         return 0

@@ -1,9 +1,9 @@
 """``guidefetch render``: an offscreen video of one recorded episode.
 
-The episode is re-executed deterministically on the CPU backend from its run record (same plan,
-perturbation, configuration and stepping mode: with event stepping the manipulation window is
-re-simulated and every other frame computed, the cup placed at the row's pose and the legs at
-their gait targets), frames are rendered offscreen with MuJoCo (``MUJOCO_GL=egl``
+The episode is re-executed deterministically on the CPU backend from its run record
+(``sim.render.replay``: same plan, perturbation, configuration and stepping mode; with event
+stepping the manipulation window is re-simulated and every other frame computed, the cup placed
+at the row's pose and the legs at their gait targets), frames are rendered offscreen with MuJoCo (``MUJOCO_GL=egl``
 by default; ``osmesa`` also works) and written as MP4 (imageio-ffmpeg). The re-run's verdict is
 compared with the record's and a mismatch is reported.
 """
@@ -28,8 +28,6 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
-
     from guidefetch.errors import ConfigError
     from guidefetch.runs import RecordStore
 
@@ -46,10 +44,11 @@ def run(args) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     imageio.mimwrite(out, frames, fps=args.fps, **({"macro_block_size": 1} if out.suffix == ".mp4" else {}))
-    same = verdict == (rec["success"], rec["first_failed_gate"])
+    # stopped early by --max-seconds: no verdict to compare
+    same = None if verdict[0] is None else verdict == (rec["success"], rec["first_failed_gate"])
     print(json.dumps({"out": str(out), "frames": len(frames), "rerun_success": verdict[0],
                       "rerun_first_failed_gate": verdict[1], "matches_record": same}))
-    if not same:
+    if same is False:
         print(f"warning: re-run verdict {verdict} differs from the record's "
               f"({rec['success']}, {rec['first_failed_gate']})", file=sys.stderr)
     return 0
@@ -60,59 +59,32 @@ def render_episode(rec: dict, args):
     import mujoco
     import numpy as np
 
-    from guidefetch import _core
-    from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.backend_cpu import SPEC_STATE, CpuBackend
-    from guidefetch.sim.controllers import ControllerConfig
-    from guidefetch.sim.runner import registry_ids
+    from guidefetch.sim.render import frame_data, replay
 
-    cfg = rec["config"]
-    ctrl = ControllerConfig(**{k: v for k, v in cfg["controller"].items() if k in ControllerConfig.__dataclass_fields__})
-    w = WorldSpec(rec["scene"], rec["schedule"], rec["perturbation"])
-    be = CpuBackend([w], controller=ctrl, nthread=1)
-    be.set_executor_config(cfg["gates"])
-    ids = registry_ids(rec["scene"])
-    compiled = _core.compile_plan(json.dumps(rec["plan"]["normalized"]), rec["schedule"])
-    ex = _core.Executor([compiled], [rec["schedule"]], [ids["pickup"]], [ids["final"]], [ids["object"]],
-                        json.dumps(cfg["gates"]), np.ascontiguousarray(be.route_end_xy()), be.dt_s)
-    be.stabilize()
-    from guidefetch.sim.stepping import EventSchedule
-
-    schedule = EventSchedule(1) if cfg.get("stepping", "full") == "event" else None
-    F = be.fields
-    m = be.models[0]
-    d = mujoco.MjData(m)
-    renderer = mujoco.Renderer(m, height=args.height, width=args.width)
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.distance, cam.elevation, cam.azimuth = 3.5, -60.0, 135.0
-    tick_s = be.dt_s * be.nsub
-    every = max(1, int(round(args.speed / args.fps / tick_s)))
-    frames, t, k = [], 0.0, 0
-    commands = ex.commands()
+    frames: list = []
     look = np.zeros(3)
-    while not ex.done():
-        phys = np.ones(1, dtype=bool)
-        if schedule is None:
-            be.tick(commands)
-            commands = ex.step(be.last_snapshot)
-        else:
-            adv, phys = schedule.plan(commands)
-            be.tick(commands, adv, phys)
-            commands = ex.step(be.last_snapshot, adv)
+    renderer = cam = d = m = None
+    k = 0
+    every = 1
+    run = replay(rec)
+    res = None
+    while True:
+        try:
+            be, commands, simulated = next(run)
+        except StopIteration as stop:
+            res = stop.value
+            break
+        if renderer is None:
+            m = be.models[0]
+            d = mujoco.MjData(m)
+            renderer = mujoco.Renderer(m, height=args.height, width=args.width)
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.distance, cam.elevation, cam.azimuth = 3.5, -60.0, 135.0
+            every = max(1, int(round(args.speed / args.fps / (be.dt_s * be.nsub))))
         k += 1
         if k % every == 0:
-            mujoco.mj_setState(m, d, be.state[0], SPEC_STATE)
-            d.mocap_pos[:] = be._mpos[0, -1]
-            d.mocap_quat[:] = be._mquat[0, -1]
-            if not phys[0]:      # a computed frame: the cup where the row has it, legs at their targets
-                row = be.last_snapshot[0, -1]
-                a = be.ix.obj_qadr
-                d.qpos[a:a + 3] = row[F["object_x"]:F["object_z"] + 1]
-                d.qpos[a + 3:a + 7] = row[F["object_qw"]:F["object_qz"] + 1]
-                for r in ("guider", "fetcher"):
-                    d.qpos[be.ix.leg_qadr[r]] = be.ctrl[0, be.ix.leg_act[r]]
-            mujoco.mj_forward(m, d)
+            frame_data(be, d, simulated)
             # follow the midpoint of the active robots, smoothed
             pts = [d.xpos[m.body("fetcher_root").id]]
             if rec["schedule"] == "parallel":
@@ -124,9 +96,10 @@ def render_episode(rec: dict, args):
             cam.distance = 3.0 + 0.8 * spread
             renderer.update_scene(d, cam)
             frames.append(renderer.render().copy())
-        t = be.time_s
-        if args.max_seconds is not None and t >= args.max_seconds:
+        if args.max_seconds is not None and be.time_s >= args.max_seconds:
             break
-    res = json.loads(ex.results_json()[0])
-    renderer.close()
+    if renderer is not None:
+        renderer.close()
+    if res is None:   # stopped early (--max-seconds): the verdict so far
+        return frames, (None, None)
     return frames, (bool(res["success"]), res["first_failed_gate"])

@@ -184,3 +184,108 @@ def render_grasp_frames(scene: str, out_path: str, schedule: str = "parallel", s
     fig.savefig(out_path)
     plt.close(fig)
     return out_path
+
+
+def offscreen_renderer_problem() -> str | None:
+    """None when an offscreen MuJoCo renderer can be made here, else why not."""
+    try:
+        m = mujoco.MjModel.from_xml_string("<mujoco/>")
+        with mujoco.Renderer(m, height=8, width=8):
+            pass
+    except Exception as e:
+        return f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}: {type(e).__name__}: {e}"
+    return None
+
+
+# --------------------------------------------------------------------------- replays of records
+def replay(rec: dict):
+    """Re-execute a run record's episode on the CPU backend (its plan, perturbation,
+    configuration and stepping mode), one control tick at a time. Yields ``(backend, commands,
+    physics)`` after every tick (``physics``: the tick was simulated, not computed); the caller may
+    stop early. The generator's return value is the executor's result for the episode."""
+    import json
+
+    from guidefetch import _core
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_cpu import CpuBackend
+    from guidefetch.sim.controllers import ControllerConfig
+    from guidefetch.sim.runner import registry_ids
+    from guidefetch.sim.stepping import EventSchedule
+
+    cfg = rec["config"]
+    ctrl = ControllerConfig(**{k: v for k, v in cfg["controller"].items() if k in ControllerConfig.__dataclass_fields__})
+    w = WorldSpec(rec["scene"], rec["schedule"], rec["perturbation"])
+    be = CpuBackend([w], controller=ctrl, nthread=1)
+    be.set_executor_config(cfg["gates"])
+    ids = registry_ids(rec["scene"])
+    compiled = _core.compile_plan(json.dumps(rec["plan"]["normalized"]), rec["schedule"])
+    ex = _core.Executor([compiled], [rec["schedule"]], [ids["pickup"]], [ids["final"]], [ids["object"]],
+                        json.dumps(cfg["gates"]), np.ascontiguousarray(be.route_end_xy()), be.dt_s)
+    be.stabilize()
+    schedule = EventSchedule(1) if cfg.get("stepping", "full") == "event" else None
+    commands = ex.commands()
+    while not ex.done():
+        if schedule is None:
+            be.tick(commands)
+            commands = ex.step(be.last_snapshot)
+            phys = np.ones(1, dtype=bool)
+        else:
+            adv, phys = schedule.plan(commands)
+            be.tick(commands, adv, phys)
+            commands = ex.step(be.last_snapshot, adv)
+        yield be, commands, bool(phys[0])
+    return json.loads(ex.results_json()[0])
+
+
+def frame_data(be, d, simulated: bool) -> None:
+    """World 0 of ``be`` into ``d`` for rendering: its physics state and root poses, and for a
+    computed (event-stepped) tick the cup at the row's pose and the legs at their gait targets."""
+    from guidefetch.sim.backend_cpu import SPEC_STATE
+
+    m = be.models[0]
+    mujoco.mj_setState(m, d, be.state[0], SPEC_STATE)
+    d.mocap_pos[:] = be._mpos[0, -1]
+    d.mocap_quat[:] = be._mquat[0, -1]
+    if not simulated:
+        F, row, a = be.fields, be.last_snapshot[0, -1], be.ix.obj_qadr
+        d.qpos[a:a + 3] = row[F["object_x"]:F["object_z"] + 1]
+        d.qpos[a + 3:a + 7] = row[F["object_qw"]:F["object_qz"] + 1]
+        for r in ("guider", "fetcher"):
+            d.qpos[be.ix.leg_qadr[r]] = be.ctrl[0, be.ix.leg_act[r]]
+    mujoco.mj_forward(m, d)
+
+
+def hold_end_still(rec: dict, width: int = 640, height: int = 480) -> tuple[np.ndarray, dict]:
+    """A still of the record's episode at the end of its hold (the last HOLD tick, or the tick
+    its world ended in during the hold), from a camera beside the gripper looking at the handle
+    and the support. Returns ``(rgb (height, width, 3), {"time_s", "fetcher_mode"})``."""
+    from guidefetch.sim import controllers as K
+
+    d = None
+    last = None
+    for be, commands, simulated in replay(rec):
+        mode = int(commands["mode"][0, 1])
+        if d is None:
+            d = mujoco.MjData(be.models[0])
+        if mode == K.HOLD or (last is not None and last[1] == K.HOLD):
+            frame_data(be, d, simulated)
+            last = (be.time_s, mode)
+            if mode != K.HOLD:          # the tick the hold ended in (passed or failed)
+                break
+        elif last is not None:
+            break
+    if d is None or last is None:
+        raise ValueError(f"{rec['episode_id']}: the re-run never reached HOLD")
+    m = be.models[0]
+    cup = d.xpos[m.body("handled_cup").id].copy()
+    root = d.xpos[m.body("fetcher_root").id]
+    away = cup[:2] - root[:2]
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = cup
+    cam.distance, cam.elevation = 0.85, -12.0
+    cam.azimuth = float(np.degrees(np.arctan2(away[1], away[0]))) + 120.0
+    with mujoco.Renderer(m, height=height, width=width) as r:
+        r.update_scene(d, cam)
+        img = r.render().copy()
+    return img, {"time_s": float(last[0]), "fetcher_mode": last[1]}
