@@ -504,7 +504,7 @@ def outcome_stills(records: list[dict], out_dir: Path, size: tuple[int, int] = (
         ax.imshow(img)
         ax.set_axis_off()
         lift = r.get("lift") or {}
-        ax.set_title(f"{c.replace('_', ' ')}: {r['episode_id']}\nt = {info['time_s']:.2f} s, "
+        ax.set_title(f"{c.replace('verified_retention', 'verified retention')}: {r['episode_id']}\nt = {info['time_s']:.2f} s, "
                      f"rise {1e3 * (lift.get('retained_rise_m') or float('nan')):.1f} mm, "
                      f"tilt {lift.get('max_tilt_deg') or float('nan'):.1f} deg", fontsize=8)
         paths += _save(fig, out_dir, f"outcome_{c.replace('.', '_')}")
