@@ -204,28 +204,38 @@ def write_robustness_figure(out: str | Path, path: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     f, _ = robustness_frames(out)
-    colors = {"home": "tab:blue", "supermarket": "tab:green", "hospital": "tab:red"}
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for (scene, sched, prov), g in sorted(f.group_by(["scene", "schedule", "provenance"]), key=lambda t: t[0]):
-        g = g.sort("perturbation_scale")
-        x = g["perturbation_scale"].to_numpy()
-        y = g["rate"].to_numpy()
-        err = np.vstack([y - g["ci_lo"].to_numpy(), g["ci_hi"].to_numpy() - y])
-        ax.errorbar(x * (0.97 if sched == "sequential" else 1.03), y, yerr=err, capsize=3,
-                    color=colors.get(scene, "k"), ls="-" if sched == "sequential" else "--", marker="o",
-                    label=f"{scene} {sched}" + ("" if prov == "scripted" else f" ({prov})"))
-    ax.set_xscale("symlog", base=2, linthresh=0.5)      # scale 0 (unperturbed) stays on the axis
-    ax.set_xlabel("perturbation scale (x the paper's bounds)")
-    ax.set_ylabel("success rate (Wilson 95% CI)")
-    ax.set_ylim(-0.03, 1.03)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    # Okabe-Ito, colour-blind safe; one panel per schedule, the Wilson 95 % interval as a band
+    colors = {"home": "#E69F00", "supermarket": "#009E73", "hospital": "#56B4E9"}
+    scheds = [s for s in ("sequential", "parallel") if s in set(f["schedule"].to_list())]
+    scheds += sorted(set(f["schedule"].to_list()) - set(scheds))
+    fig, axes = plt.subplots(1, len(scheds), figsize=(4.6 * len(scheds), 4.0), squeeze=False, sharey=True)
+    for ax, sched in zip(axes[0], scheds):
+        for (scene, prov), g in sorted(f.filter(pl.col("schedule") == sched).group_by(["scene", "provenance"]),
+                                       key=lambda t: t[0]):
+            g = g.sort("perturbation_scale")
+            x = g["perturbation_scale"].to_numpy()
+            c = colors.get(scene, "k")
+            ls = "-" if prov == "scripted" else "--"
+            ax.fill_between(x, g["ci_lo"].to_numpy(), g["ci_hi"].to_numpy(), color=c, alpha=0.2, lw=0)
+            ax.plot(x, g["rate"].to_numpy(), color=c, ls=ls, marker="o", ms=4,
+                    label=scene + ("" if prov == "scripted" else f" ({prov})"))
+        ax.set_title(sched)
+        _robustness_axes(ax)
+    axes[0][0].set_ylabel("success rate (band: Wilson 95% CI)")
+    axes[0][0].legend(fontsize=8, loc="lower left")
     fig.tight_layout()
     paths = [path.with_suffix(".png"), path.with_suffix(".pdf")]
     for p in paths:
         fig.savefig(p, dpi=150)
     plt.close(fig)
     return paths
+
+
+def _robustness_axes(ax) -> None:
+    ax.set_xscale("symlog", base=2, linthresh=0.5)      # scale 0 (unperturbed) stays on the axis
+    ax.set_xlabel("perturbation scale (x the paper's bounds)")
+    ax.set_ylim(-0.03, 1.03)
+    ax.grid(alpha=0.3)
 
 
 def write_sweep_tables(out: str | Path, **kw) -> list[Path]:
