@@ -2,8 +2,9 @@
 
 For each ``N`` in ``--worlds``: N episodes cycled through the paper set (3 scenes x 30 seeds x
 2 schedules x 2 provenances; every plan is the scripted reference plan, so the bench needs no LLM),
-one batch, the same hot loop as ``sim/runner.py`` (``snap = backend.tick(commands);
-commands = executor.step(snap)``) without record writing. Printed per N:
+one batch, the same hot loop as ``sim/runner.py`` with full stepping (``snap = backend.tick(commands);
+commands = executor.step(snap)``) without record writing; ``benchmarks/bench_stepping.py`` times
+event against full stepping. Printed per N:
 
 - physics-only batched step latency (one step of all N worlds, warm, median) and world-steps/s
 - excess per tick over the standing physics (loop wall / ticks minus ``nsub`` standing physics
