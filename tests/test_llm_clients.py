@@ -129,7 +129,8 @@ def test_hung_response_times_out_then_hits_the_deadline(api, no_leaks):
 
 @pytest.mark.parametrize("api", APIS)
 def test_4xx_is_not_retried(api, no_leaks):
-    with FakeLLMServer([{"status": 400, "body": "response_format json_schema unsupported"}]) as srv:
+    # (a 4xx naming response_format is a refused format instead: negotiated, tests below)
+    with FakeLLMServer([{"status": 400, "body": "model frob unsupported"}]) as srv:
         out = instantiate_plan("home", 0, "parallel", cfg(srv.url(api), api))
         assert srv.wait_idle() == 0
     (att,) = out.llm["attempts"]
@@ -178,3 +179,54 @@ def test_request_error_carries_history():
     with pytest.raises(LLMRequestError) as ei:
         c.chat([{"role": "user", "content": "x"}], None, 10, Deadline(5))
     assert ei.value.rules == ["llm.connection", "llm.connection"] and ei.value.rule == "llm.connection"
+
+
+def _llama_cpp_python_like(path, body):
+    """llama-cpp-python's server: response_format types text and json_object (with a schema), a
+    500 naming response_format for json_schema."""
+    rf = (body or {}).get("response_format") or {}
+    if rf.get("type") == "json_schema":
+        return {"status": 500, "body": '{"error": {"message": "1 validation error for CreateChatCompletionRequest '
+                                        'response_format.type: Input should be \'text\' or \'json_object\'"}}'}
+    return {"content": VALID_PARALLEL}
+
+
+def test_structured_output_is_negotiated_and_remembered_per_endpoint(no_leaks):
+    with FakeLLMServer([_llama_cpp_python_like]) as srv:
+        c = cfg(srv.url("openai"), "openai")
+        first = instantiate_plan("home", 0, "parallel", c)
+        second = instantiate_plan("home", 1, "parallel", c)
+        assert srv.wait_idle() == 0
+    assert first.accepted and second.accepted
+    assert first.llm["structured_output"] == second.llm["structured_output"] == "json_object"
+    (att,) = first.llm["attempts"]
+    assert rules(att) == ["llm.structured_output"] and "json_schema" in att["errors"][0]["message"]
+    kinds = [(r["body"].get("response_format") or {}).get("type") for r in srv.requests]
+    # one refused request (no transport retries spent on it), then json_object for both plans
+    assert kinds == ["json_schema", "json_object", "json_object"]
+    assert srv.requests[1]["body"]["response_format"]["schema"]["type"] == "object"
+    assert rules(second.llm["attempts"][0]) == []
+
+
+def test_prompt_only_is_the_last_resort_and_no_schema_sends_none(no_leaks):
+    def strict(path, body):        # refuses every response_format
+        if (body or {}).get("response_format"):
+            return {"status": 400, "body": '{"error": "response_format is not supported"}'}
+        return {"content": VALID_PARALLEL}
+
+    with FakeLLMServer([strict]) as srv:
+        out = instantiate_plan("home", 0, "parallel", cfg(srv.url("openai"), "openai"))
+        plain = instantiate_plan("home", 0, "parallel", cfg(srv.url("openai") + "/", "openai", use_schema=False))
+        assert srv.wait_idle() == 0
+    assert out.accepted and out.llm["structured_output"] == "prompt"
+    assert rules(out.llm["attempts"][0]) == ["llm.structured_output"] * 2
+    assert plain.llm["structured_output"] == "none"
+    assert "response_format" not in srv.requests[-1]["body"]
+
+
+def test_an_error_that_does_not_name_the_format_is_not_negotiated(no_leaks):
+    with FakeLLMServer([{"status": 400, "body": "bad model name"}]) as srv:
+        out = instantiate_plan("home", 0, "parallel", cfg(srv.url("openai"), "openai"))
+        assert srv.wait_idle() == 0
+    assert not out.accepted and rules(out.llm["attempts"][0]) == ["llm.http_4xx"]
+    assert len(srv.requests) == 1 and out.llm["structured_output"] is None

@@ -96,6 +96,11 @@ pub struct LlmSection {
     pub attempts: Vec<LlmAttempt>,
     pub fallback: bool,
     pub replay: bool,
+    /// How the answers were constrained: "json_schema", "json_object" or "prompt" (what the
+    /// OpenAI-compatible server accepted), "format" (Ollama), "grammar" (embedded), "none" (no
+    /// schema sent); null when no request was answered; absent in older records.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub structured_output: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -2,7 +2,12 @@
 
 Two wire formats: OpenAI-compatible chat completions (``POST {base}/chat/completions``; vLLM,
 llama.cpp server, LM Studio, Ollama's ``/v1``) and Ollama's native ``POST {root}/api/chat``.
-Constrained output: OpenAI ``response_format={"type": "json_schema", ...}``, Ollama ``format``.
+Constrained output: Ollama ``format``; OpenAI-compatible servers differ in what they accept, so
+the client negotiates (:data:`STRUCTURED_MODES`): ``response_format`` ``json_schema`` first; if
+the server rejects the request and its error names ``response_format`` (or ``json_schema``), then
+``json_object`` with the schema (llama-cpp-python's server), then prompt-only. The mode that
+worked is remembered per endpoint URL for the process, and every answer says which mode produced
+it (``ChatResult.structured_output``, the record's ``llm.structured_output``).
 
 Transport policy, per request (one *attempt* of :mod:`guidefetch.llm.provenance`):
 - every HTTP request opens its own connection and closes it on every path (``Connection: close``);
@@ -20,6 +25,7 @@ import email.utils
 import http.client
 import json
 import socket
+import threading
 import time
 from dataclasses import dataclass, field
 from urllib.parse import urlsplit
@@ -57,6 +63,13 @@ class ChatResult:
     latency_s: float
     # transport errors that were retried before this response arrived
     errors: list[dict] = field(default_factory=list)
+    # how the output was constrained: "json_schema", "json_object", "prompt" (OpenAI-compatible),
+    # "format" (Ollama), "grammar" (embedded), "none" (no schema sent)
+    structured_output: str | None = None
+
+
+# OpenAI-compatible structured-output modes, tried in this order (module doc)
+STRUCTURED_MODES = ("json_schema", "json_object", "prompt")
 
 
 class Deadline:
@@ -91,6 +104,13 @@ def _retry_after_s(value: str | None) -> float | None:
 class _HTTPStatus(Exception):
     def __init__(self, status: int, headers: dict, text: str):
         self.status, self.headers, self.text = status, headers, text
+
+
+class _FormatRejected(Exception):
+    """The server refused the request's structured-output format (``_rejects_format``)."""
+
+    def __init__(self, status: int, text: str):
+        self.status, self.text = status, text
 
 
 def _post_json(url: str, body: bytes, timeout_s: float) -> str:
@@ -153,8 +173,40 @@ class HTTPChatClient:
     def _read(self, payload: dict) -> tuple[str, str | None, int | None, int | None]:
         raise NotImplementedError
 
+    def _mode(self, schema: dict | None) -> str:
+        """The structured-output mode the next request uses."""
+        return "none" if schema is None else "format"
+
+    def _rejects_format(self, status: int, text: str, schema: dict | None) -> bool:
+        """True when an error answer refuses the request's structured-output format."""
+        return False
+
+    def _downgrade(self, mode: str) -> str | None:
+        """The next mode after ``mode`` was refused (None: nothing left to try)."""
+        return None
+
     # -- shared ----------------------------------------------------------------------------------
     def chat(self, messages: list[dict], schema: dict | None, max_tokens: int, deadline: Deadline) -> ChatResult:
+        """One request, negotiating the structured-output mode (module doc): a refused format is
+        retried at once in the next mode, and the refusals go into the result's ``errors``."""
+        refused: list[dict] = []
+        while True:
+            mode = self._mode(schema)
+            try:
+                res = self._chat_once(messages, schema, max_tokens, deadline)
+            except _FormatRejected as e:
+                nxt = self._downgrade(mode)
+                refused.append({"rule": "llm.structured_output",
+                                "message": f"HTTP {e.status} from {self.url} refused response_format {mode!r}"
+                                           f"{'; trying ' + repr(nxt) if nxt else ''}: {e.text[:ERROR_BODY_CHARS]}"})
+                if nxt is None:
+                    raise LLMRequestError(refused[-1]["message"], refused, 0.0) from None
+                continue
+            res.errors = refused + res.errors
+            res.structured_output = mode
+            return res
+
+    def _chat_once(self, messages: list[dict], schema: dict | None, max_tokens: int, deadline: Deadline) -> ChatResult:
         cfg = self.config
         body = json.dumps(self._body(messages, schema, max_tokens)).encode("utf-8")
         errors: list[dict] = []
@@ -178,6 +230,8 @@ class HTTPChatClient:
                                "message": f"no complete response from {self.url} within {timeout_s:.2f} s ({e})"})
             except _HTTPStatus as e:
                 snippet = e.text[:ERROR_BODY_CHARS]
+                if e.status >= 400 and e.status != 429 and self._rejects_format(e.status, e.text, schema):
+                    raise _FormatRejected(e.status, e.text) from None
                 if e.status == 429:
                     wait_s = _retry_after_s(e.headers.get("retry-after"))
                     errors.append({"rule": "llm.http_429",
@@ -219,6 +273,30 @@ class OpenAIChatClient(HTTPChatClient):
     """OpenAI-compatible ``/chat/completions``; endpoint is the base URL (``.../v1``)."""
 
     name = "openai"
+    # negotiated structured-output mode per chat-completions URL, for the whole process
+    _modes: dict[str, str] = {}
+    _modes_lock = threading.Lock()
+
+    def _mode(self, schema: dict | None) -> str:
+        if schema is None:
+            return "none"
+        with self._modes_lock:
+            return self._modes.get(self.url, STRUCTURED_MODES[0])
+
+    def _rejects_format(self, status: int, text: str, schema: dict | None) -> bool:
+        t = text.lower()
+        return schema is not None and ("response_format" in t or "json_schema" in t or "json_object" in t)
+
+    def _downgrade(self, mode: str) -> str | None:
+        if mode not in STRUCTURED_MODES or mode == STRUCTURED_MODES[-1]:
+            return None
+        nxt = STRUCTURED_MODES[STRUCTURED_MODES.index(mode) + 1]
+        with self._modes_lock:
+            # another thread may have negotiated further already: never go back up
+            cur = self._modes.get(self.url, STRUCTURED_MODES[0])
+            if STRUCTURED_MODES.index(cur) < STRUCTURED_MODES.index(nxt):
+                self._modes[self.url] = nxt
+            return self._modes[self.url]
 
     def _url(self, endpoint: str) -> str:
         if endpoint.endswith("/chat/completions"):
@@ -231,9 +309,12 @@ class OpenAIChatClient(HTTPChatClient):
         cfg = self.config
         body = {"model": cfg.model, "messages": list(messages), "temperature": cfg.temperature,
                 "seed": cfg.sampling_seed, "max_tokens": max_tokens, "stream": False}
-        if schema is not None:
+        mode = self._mode(schema)
+        if mode == "json_schema":
             body["response_format"] = {"type": "json_schema", "json_schema": {
                 "name": schema.get("title", "guidefetch_plan")[:64], "schema": schema, "strict": True}}
+        elif mode == "json_object":
+            body["response_format"] = {"type": "json_object", "schema": schema}
         return body
 
     def _read(self, payload):

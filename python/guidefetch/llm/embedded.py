@@ -118,4 +118,4 @@ class EmbeddedChatClient:
         usage = out.get("usage") or {}
         return ChatResult(text=choice["message"].get("content") or "", finish_reason=choice.get("finish_reason"),
                           prompt_tokens=usage.get("prompt_tokens"), completion_tokens=usage.get("completion_tokens"),
-                          latency_s=latency)
+                          latency_s=latency, structured_output="grammar" if schema is not None else "none")

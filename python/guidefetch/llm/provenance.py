@@ -133,6 +133,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
     verdict = None
     last_raw = None
     last_errors: list[dict] = []
+    modes: list[str | None] = []      # the structured-output mode of each answered attempt
 
     for _ in range(config.max_attempts):
         try:
@@ -142,6 +143,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
             last_errors = e.violations
             break
         last_raw = res.text
+        modes.append(res.structured_output)
         if res.finish_reason == "length":
             # below the completion budget means the context window filled up: more budget won't help
             by_context = res.completion_tokens is not None and res.completion_tokens < max_tokens
@@ -180,7 +182,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
         compiled = _core.compile_plan(canonical_json(normalized), schedule)
     llm = {"model": client.model_id, "endpoint": client.endpoint, "client": client.name,
            "prompt": prompt.text, "prompt_sha256": prompt.sha256, "template_id": prompt.template_id,
-           "attempts": attempts, "fallback": False, "replay": False}
+           "attempts": attempts, "fallback": False, "replay": False, "structured_output": modes[-1] if modes else None}
     return PlanOutcome(
         scene=scene, seed=seed, schedule=schedule, accepted=accepted,
         raw=last_raw, normalized=normalized,
