@@ -229,4 +229,4 @@ def test_an_error_that_does_not_name_the_format_is_not_negotiated(no_leaks):
         out = instantiate_plan("home", 0, "parallel", cfg(srv.url("openai"), "openai"))
         assert srv.wait_idle() == 0
     assert not out.accepted and rules(out.llm["attempts"][0]) == ["llm.http_4xx"]
-    assert len(srv.requests) == 1 and out.llm["structured_output"] is None
+    assert len(srv.requests) == 1 and "structured_output" not in out.llm

@@ -5,6 +5,9 @@ Runs against the real loopback fake server in both wire formats; the verdicts co
 """
 from __future__ import annotations
 
+import dataclasses
+import time
+
 import hashlib
 import json
 
@@ -19,7 +22,8 @@ from guidefetch.llm.provenance import canonical_json, instantiate_online_plans, 
 APIS = ("openai", "ollama")
 PAR = _core.scripted_plan_json("home", "parallel")
 SEQ = _core.scripted_plan_json("home", "sequential")
-LLM_KEYS = {"model", "endpoint", "client", "prompt", "prompt_sha256", "template_id", "attempts", "fallback", "replay"}
+LLM_KEYS = {"model", "endpoint", "client", "prompt", "prompt_sha256", "template_id", "attempts", "fallback", "replay",
+            "structured_output"}
 ATTEMPT_KEYS = {"raw_response", "latency_s", "prompt_tokens", "completion_tokens", "finish_reason", "outcome", "errors"}
 
 
@@ -44,7 +48,8 @@ def outcomes(out) -> list[str]:
 
 
 def check_record_shape(out):
-    assert set(out.llm) == LLM_KEYS
+    # structured_output: absent when no request was answered
+    assert set(out.llm) | {"structured_output"} == LLM_KEYS
     for a in out.llm["attempts"]:
         assert set(a) == ATTEMPT_KEYS
         assert a["latency_s"] >= 0
@@ -207,6 +212,43 @@ def test_instantiate_online_plans_runs_concurrently_and_keeps_order(api):
     assert len(srv.requests) == len(episodes)
     assert srv.max_open_connections >= 2, "requests were not concurrent"
     assert len({o.llm["prompt_sha256"] for o in outs}) == len(episodes)  # wording/scene/schedule differ
+
+
+@pytest.mark.parametrize("api", APIS)
+def test_records_are_equal_for_every_concurrency_apart_from_latencies(api):
+    """A server that answers each request the same way gives the same records at any N (the
+    client keeps input order; each plan has its own deadline); the bar counts plans in flight."""
+    episodes = [(scene, seed, schedule) for scene in ("home", "supermarket") for seed in (0, 1, 2)
+                for schedule in ("sequential", "parallel")]
+
+    def strip(o):
+        d = o.to_cli_json()
+        d.pop("plan_s")
+        for a in d["llm"]["attempts"]:
+            a.pop("latency_s")
+        return d
+
+    got = {}
+    with FakeLLMServer([_by_schedule]) as srv:
+        for n in (1, 4):
+            c = dataclasses.replace(cfg(srv, api), concurrency=n)
+            t0 = time.monotonic()
+            got[n] = [strip(o) for o in instantiate_online_plans(episodes, c, progress=False)]
+            got[f"{n}_s"] = time.monotonic() - t0
+        assert srv.wait_idle() == 0
+    assert got[1] == got[4]
+    assert got["4_s"] < 0.6 * got["1_s"]        # 12 plans of 0.3 s each: 4 in flight are faster
+
+
+def test_concurrency_is_checked_and_the_embedded_model_takes_one():
+    from guidefetch.errors import ConfigError
+    from guidefetch.llm.config import ClientConfig
+
+    with pytest.raises(ConfigError, match="concurrency: expected >= 1"):
+        ClientConfig(concurrency=0)
+    assert ClientConfig().workers == 1
+    assert ClientConfig(api="openai", endpoint="http://h:1", model="m").workers == 4
+    assert ClientConfig(api="openai", endpoint="http://h:1", model="m", concurrency=8).workers == 8
 
 
 def _record_with(out) -> dict:

@@ -28,6 +28,8 @@ def add_parser(sub) -> None:
     p.add_argument("--api", default=None, choices=["openai", "ollama"])
     p.add_argument("--llm-max-attempts", type=int, default=None,
                    help="attempts per online plan (rejected answers are re-asked with the messages; default 3)")
+    p.add_argument("--llm-concurrency", type=int, default=None,
+                   help="online plans requested at once (default 4 for an --endpoint, 1 for the embedded model)")
     p.add_argument("--no-schema", action="store_true",
                    help="online plans without the JSON-schema constrained output (prompt-only, as the paper "
                         "describes); default: the schema is sent (a grammar for the embedded model)")
@@ -51,7 +53,8 @@ def run(args) -> int:
     except ValueError as e:
         raise ConfigError(f"--gates: expected a JSON object; found {args.gates!r} ({e})") from None
     llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api),
-                             ("max_attempts", args.llm_max_attempts)) if v}
+                             ("max_attempts", args.llm_max_attempts), ("concurrency", args.llm_concurrency))
+           if v is not None}
     if args.no_schema:
         llm["use_schema"] = False
     from guidefetch.sim.controllers import ControllerConfig

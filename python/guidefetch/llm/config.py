@@ -44,6 +44,9 @@ class ClientConfig:
     sampling_seed: int = 0
     # send the registry/schedule JSON schema as constrained-output format (grammar when embedded)
     use_schema: bool = True
+    # plans requested at once (None: 4 for an endpoint, 1 for the embedded model, which serves one
+    # request at a time); each plan keeps its own deadline, and the records do not depend on it
+    concurrency: int | None = None
     # embedded model only
     embedded_n_threads: int = 2
     embedded_n_ctx: int = 4096
@@ -58,6 +61,8 @@ class ClientConfig:
         for name in ("max_attempts", "max_tokens", "max_tokens_limit", "embedded_n_threads", "embedded_n_ctx"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"llm {name}: expected >= 1, found {getattr(self, name)}")
+        if self.concurrency is not None and self.concurrency < 1:
+            raise ConfigError(f"llm concurrency: expected >= 1 requests in flight, found {self.concurrency}")
         if self.max_retries < 0:
             raise ConfigError(f"llm max_retries: expected >= 0, found {self.max_retries}")
         for name in ("request_timeout_s", "deadline_s", "backoff_initial_s", "backoff_max_s"):
@@ -95,6 +100,13 @@ class ClientConfig:
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
+
+    @property
+    def workers(self) -> int:
+        """Requests in flight: ``concurrency``, else 4 for an endpoint and 1 for the embedded model."""
+        if self.concurrency is not None:
+            return self.concurrency
+        return 1 if self.api == "embedded" else 4
 
     # what decides which plans come back; the other fields (timeouts, retries, threads, context
     # size) only decide how patiently they are asked for

@@ -182,7 +182,9 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
         compiled = _core.compile_plan(canonical_json(normalized), schedule)
     llm = {"model": client.model_id, "endpoint": client.endpoint, "client": client.name,
            "prompt": prompt.text, "prompt_sha256": prompt.sha256, "template_id": prompt.template_id,
-           "attempts": attempts, "fallback": False, "replay": False, "structured_output": modes[-1] if modes else None}
+           "attempts": attempts, "fallback": False, "replay": False}
+    if modes:                         # how the answers were constrained (none answered: absent)
+        llm["structured_output"] = modes[-1]
     return PlanOutcome(
         scene=scene, seed=seed, schedule=schedule, accepted=accepted,
         raw=last_raw, normalized=normalized,
@@ -193,15 +195,18 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
     )
 
 
-def instantiate_online_plans(episodes, client_config: ClientConfig | dict, max_workers: int = 4,
+def instantiate_online_plans(episodes, client_config: ClientConfig | dict, max_workers: int | None = None,
                              progress: bool = True) -> list[PlanOutcome]:
     """One fresh online plan per ``(scene, seed, schedule)``, in input order.
 
     ``client_config`` is a :class:`ClientConfig` or a dict of its fields (resolved like the CLI:
     missing endpoint/model/api come from the environment; no endpoint means the embedded model).
 
-    HTTP requests run concurrently on ``max_workers`` threads; the embedded model is one shared
-    instance, so its plans run one at a time (each plan's deadline starts when its turn comes).
+    Plans are requested ``max_workers`` at a time (default ``ClientConfig.workers``: the
+    config's ``concurrency``, else 4 for an endpoint and 1 for the embedded model, one shared
+    instance that serves one request at a time; each plan's deadline starts when its turn comes).
+    Results come back in input order, so the records do not depend on the concurrency. The
+    progress bar shows plans done and in flight.
     """
     if isinstance(client_config, dict):
         client_config = ClientConfig.resolve(**client_config)
@@ -209,22 +214,43 @@ def instantiate_online_plans(episodes, client_config: ClientConfig | dict, max_w
     if not episodes:
         return []
     client = make_client(client_config)
-    workers = 1 if client.name == "embedded" else max(1, min(max_workers, len(episodes)))
+    want = client_config.workers if max_workers is None else max_workers
+    workers = max(1, min(want, len(episodes)))
+    if client.name == "embedded" and workers > 1:
+        from guidefetch.errors import ConfigError
+
+        raise ConfigError(f"llm concurrency {want}: the embedded model serves one request at a time; "
+                          "expected 1 (or an --endpoint)")
     results: list[PlanOutcome | None] = [None] * len(episodes)
     try:
         from tqdm import tqdm
     except ImportError:  # tqdm is a dependency; degrade to no bar rather than fail
         tqdm = None
-    bar = tqdm(total=len(episodes), desc=f"online plans ({client.name})", unit="plan",
+    bar = tqdm(total=len(episodes), desc=f"online plans ({client.name}, {workers} at a time)", unit="plan",
                disable=not progress or None) if tqdm else None
+    import threading
+
+    in_flight = [0]
+    lock = threading.Lock()
+
+    def one(scene, seed, schedule):
+        with lock:
+            in_flight[0] += 1
+        try:
+            return instantiate_plan(scene, seed, schedule, client_config, client=client)
+        finally:
+            with lock:
+                in_flight[0] -= 1
+
     try:
         with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="guidefetch-llm") as pool:
-            futures = {pool.submit(instantiate_plan, scene, seed, schedule, client_config, client=client): i
+            futures = {pool.submit(one, scene, seed, schedule): i
                        for i, (scene, seed, schedule) in enumerate(episodes)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 if bar is not None:
                     bar.update(1)
+                    bar.set_postfix(in_flight=in_flight[0])
     finally:
         if bar is not None:
             bar.close()
