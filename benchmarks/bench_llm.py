@@ -11,6 +11,7 @@ otherwise extrapolated from the mean (and labelled so).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -32,13 +33,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plans", type=int, default=6, help=f"how many of the {PAPER_PLANS} plans to run")
     ap.add_argument("--max-attempts", type=int, default=None)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=None, help="decoding threads (default: ClientConfig's)")
+    ap.add_argument("--threads-batch", type=int, default=None, help="prompt threads (default: ClientConfig's)")
     ap.add_argument("--out", help="write the numbers as JSON here")
     args = ap.parse_args(argv)
     if not 1 <= args.plans <= PAPER_PLANS:
         print(f"error: --plans expected 1..{PAPER_PLANS}, found {args.plans}", file=sys.stderr)
         return 2
-    cfg = ClientConfig.resolve(env={}, max_attempts=args.max_attempts, embedded_n_threads=args.threads)
+    cfg = ClientConfig.resolve(env={}, max_attempts=args.max_attempts, embedded_n_threads=args.threads,
+                               embedded_n_threads_batch=args.threads_batch)
     episodes = paper_episodes()[: args.plans]
     load_before = os.getloadavg()
     # warm-up excluded: model load (mmap) and grammar compilation happen once per process
@@ -56,7 +59,7 @@ def main(argv=None) -> int:
     decode_s = sum(a["latency_s"] for a in attempts)
     mean = statistics.fmean(per_plan)
     res = {
-        "model": outs[0].llm["model"], "n_threads": args.threads, "max_attempts": cfg.max_attempts,
+        "model": outs[0].llm["model"], "n_threads": cfg.embedded_n_threads, "n_threads_batch": cfg.embedded_n_threads_batch, "max_attempts": cfg.max_attempts,
         "plans": len(outs), "wall_s": wall_s, "model_load_s": load_s,
         "s_per_plan_mean": mean, "s_per_plan_median": statistics.median(per_plan),
         "s_per_plan_min": min(per_plan), "s_per_plan_max": max(per_plan),
@@ -68,6 +71,9 @@ def main(argv=None) -> int:
         "total_180_s": wall_s if len(outs) == PAPER_PLANS else mean * PAPER_PLANS,
         "total_180_measured": len(outs) == PAPER_PLANS,
         "loadavg_before": load_before, "loadavg_after": os.getloadavg(), "cpus": os.cpu_count(),
+        # what the model answered, per attempt (settings that must not change the answers are
+        # compared through these)
+        "raw_sha256": [hashlib.sha256((a["raw_response"] or "").encode()).hexdigest()[:16] for a in attempts],
     }
     print(json.dumps(res, indent=2))
     kind = "measured" if res["total_180_measured"] else f"extrapolated from {len(outs)} plans"

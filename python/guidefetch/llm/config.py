@@ -47,8 +47,12 @@ class ClientConfig:
     # plans requested at once (None: 4 for an endpoint, 1 for the embedded model, which serves one
     # request at a time); each plan keeps its own deadline, and the records do not depend on it
     concurrency: int | None = None
-    # embedded model only
-    embedded_n_threads: int = 2
+    # embedded model only: threads for decoding (one token at a time) and for prompt evaluation
+    # (batched). One decoding thread is faster on 2 cores: with OMP_WAIT_POLICY=PASSIVE (see
+    # llm/embedded.py) a second thread is put to sleep and woken for every token (dev box: 120
+    # tokens decode in 2.6 s on one thread against 5.2 s on two; BENCHMARKS.md)
+    embedded_n_threads: int = 1
+    embedded_n_threads_batch: int = 2
     embedded_n_ctx: int = 4096
 
     def __post_init__(self):
@@ -58,7 +62,8 @@ class ClientConfig:
             raise ConfigError(f"llm api {self.api!r} needs an endpoint (--endpoint or {ENV_ENDPOINT})")
         if self.api != "embedded" and not self.model:
             raise ConfigError(f"llm endpoint {self.endpoint} needs a model name (--model or {ENV_MODEL})")
-        for name in ("max_attempts", "max_tokens", "max_tokens_limit", "embedded_n_threads", "embedded_n_ctx"):
+        for name in ("max_attempts", "max_tokens", "max_tokens_limit", "embedded_n_threads",
+                     "embedded_n_threads_batch", "embedded_n_ctx"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"llm {name}: expected >= 1, found {getattr(self, name)}")
         if self.concurrency is not None and self.concurrency < 1:

@@ -66,12 +66,13 @@ def load_model(config: ClientConfig):
     """The shared ``llama_cpp.Llama`` for this config (loaded on first use)."""
     llama_cpp = _llama_cpp()
     path = find_gguf()
-    key = (str(path), config.embedded_n_ctx, config.embedded_n_threads, config.sampling_seed)
+    key = (str(path), config.embedded_n_ctx, config.embedded_n_threads, config.embedded_n_threads_batch,
+           config.sampling_seed)
     with _lock:
         if key not in _models:
             _models[key] = llama_cpp.Llama(
                 model_path=str(path), n_ctx=config.embedded_n_ctx, n_threads=config.embedded_n_threads,
-                n_threads_batch=config.embedded_n_threads, seed=config.sampling_seed, verbose=False,
+                n_threads_batch=config.embedded_n_threads_batch, seed=config.sampling_seed, verbose=False,
             )
         return _models[key]
 
