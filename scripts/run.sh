@@ -8,6 +8,8 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 source .venv/bin/activate
 out=${GUIDEFETCH_OUT:-runs/paper-cpu}
+# --protocol paper: the paper's online condition (prompt-only, the first request counts); pass
+# --protocol constrained for schema-constrained plans with re-asks (README.md, "Online plans")
 guidefetch reproduce --backend cpu --scenes home,supermarket,hospital --seeds 30 \
-  --provenance scripted,online --out "$out" --resume "$@"
+  --provenance scripted,online --protocol paper --out "$out" --resume "$@"
 guidefetch analyze "$out"

@@ -100,3 +100,20 @@ def test_human_output(capsys):
                      "--model", "m"]) == 0
     text = capsys.readouterr().out
     assert "ACCEPTED" in text and "attempt 1: accepted" in text and "agreement with scripted: True" in text
+
+
+def test_protocol_names_the_condition_and_refuses_contradicting_flags():
+    from guidefetch.errors import ConfigError
+    from guidefetch.llm.config import ClientConfig
+
+    assert ClientConfig.protocol_overrides("paper") == {"max_attempts": 1, "use_schema": False}
+    assert ClientConfig.protocol_overrides("constrained") == {"max_attempts": 3, "use_schema": True}
+    assert ClientConfig.protocol_overrides("constrained", 5) == {"max_attempts": 5, "use_schema": True}
+    for kw, msg in (({"max_attempts": 3}, "sends 1 request"), ({"use_schema": True}, "sends no schema")):
+        with pytest.raises(ConfigError, match=msg):
+            ClientConfig.protocol_overrides("paper", **kw)
+    with pytest.raises(ConfigError, match="expected --llm-max-attempts >= 2"):
+        ClientConfig.protocol_overrides("constrained", 1)
+    assert ClientConfig(**ClientConfig.protocol_overrides("paper")).plan_source()["protocol"] == "paper"
+    assert ClientConfig().protocol == "constrained"
+    assert ClientConfig(max_attempts=1).protocol == "custom"

@@ -30,6 +30,10 @@ def add_parser(sub) -> None:
                    help="attempts per online plan (rejected answers are re-asked with the messages; default 3)")
     p.add_argument("--llm-concurrency", type=int, default=None,
                    help="online plans requested at once (default 4 for an --endpoint, 1 for the embedded model)")
+    p.add_argument("--protocol", default=None, choices=["paper", "constrained"],
+                   help="online planning condition: 'paper' = prompt-only, the first request counts (the "
+                        "paper's Sec. 4); 'constrained' = JSON schema and re-asks with the validator's messages "
+                        "(the default settings); records carry it in config.llm.protocol")
     p.add_argument("--no-schema", action="store_true",
                    help="online plans without the JSON-schema constrained output (prompt-only, as the paper "
                         "describes); default: the schema is sent (a grammar for the embedded model)")
@@ -57,6 +61,11 @@ def run(args) -> int:
            if v is not None}
     if args.no_schema:
         llm["use_schema"] = False
+    if args.protocol:
+        from guidefetch.llm.config import ClientConfig
+
+        llm |= ClientConfig.protocol_overrides(args.protocol, args.llm_max_attempts,
+                                               False if args.no_schema else None)
     from guidefetch.sim.controllers import ControllerConfig
 
     kw = {"nthread": args.threads} if args.backend == "cpu" else {}

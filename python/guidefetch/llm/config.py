@@ -13,6 +13,11 @@ from dataclasses import dataclass
 from guidefetch.errors import ConfigError
 
 APIS = ("openai", "ollama", "embedded")
+# named conditions of online planning (--protocol): "paper" is the paper's Sec. 4 online condition
+# (prompt-only, the first request counts), "constrained" sends the JSON schema and re-asks with the
+# validator's messages; any other combination of attempts and schema is "custom"
+PROTOCOLS = {"paper": {"max_attempts": 1, "use_schema": False},
+             "constrained": {"max_attempts": 3, "use_schema": True}}
 ENV_ENDPOINT = "GUIDEFETCH_LLM_ENDPOINT"
 ENV_MODEL = "GUIDEFETCH_LLM_MODEL"
 ENV_API = "GUIDEFETCH_LLM_API"
@@ -107,6 +112,33 @@ class ClientConfig:
         return dataclasses.asdict(self)
 
     @property
+    def protocol(self) -> str:
+        """The named condition this configuration is (``PROTOCOLS``), else ``"custom"``."""
+        if self.max_attempts == 1 and not self.use_schema:
+            return "paper"
+        if self.use_schema and self.max_attempts > 1:
+            return "constrained"
+        return "custom"
+
+    @staticmethod
+    def protocol_overrides(protocol: str, max_attempts: int | None = None, use_schema: bool | None = None) -> dict:
+        """The fields ``--protocol NAME`` sets; a flag that contradicts the protocol is an error."""
+        if protocol not in PROTOCOLS:
+            raise ConfigError(f"--protocol: expected one of {', '.join(PROTOCOLS)}, found {protocol!r}")
+        want = dict(PROTOCOLS[protocol])
+        if protocol == "constrained" and max_attempts is not None:
+            if max_attempts < 2:
+                raise ConfigError(f"--protocol constrained re-asks: expected --llm-max-attempts >= 2, found {max_attempts}")
+            want["max_attempts"] = max_attempts
+        elif max_attempts is not None and max_attempts != want["max_attempts"]:
+            raise ConfigError(f"--protocol {protocol} sends {want['max_attempts']} request(s) a plan; "
+                              f"found --llm-max-attempts {max_attempts}")
+        if use_schema is not None and use_schema != want["use_schema"]:
+            raise ConfigError(f"--protocol {protocol} {'sends' if want['use_schema'] else 'sends no'} schema; "
+                              f"found {'--no-schema' if not use_schema else 'a schema'}")
+        return want
+
+    @property
     def workers(self) -> int:
         """Requests in flight: ``concurrency``, else 4 for an endpoint and 1 for the embedded model."""
         if self.concurrency is not None:
@@ -121,4 +153,4 @@ class ClientConfig:
     def plan_source(self) -> dict:
         """The fields that decide the online plans: part of a run's configuration, so a run's
         records never mix plans from two models or two decoding settings (``--resume`` checks it)."""
-        return {k: getattr(self, k) for k in self.PLAN_SOURCE_FIELDS}
+        return {k: getattr(self, k) for k in self.PLAN_SOURCE_FIELDS} | {"protocol": self.protocol}
