@@ -282,3 +282,21 @@ def test_llm_and_plan_sections_pass_the_record_schema():
         rec = _record_with(out)
         back = json.loads(_core.check_record(json.dumps(rec)))
         assert back["llm"] == json.loads(json.dumps(out.llm)) and back["plan"]["agreement_with_scripted"] is out.accepted
+
+
+def test_heldout_templates_plan_from_the_paraphrases():
+    from guidefetch.llm.config import ClientConfig
+    from guidefetch.llm.templates import PARAPHRASES
+
+    episodes = [("home", seed, "parallel") for seed in range(4)]
+    with FakeLLMServer([_by_schedule]) as srv:
+        base = cfg(srv, "openai")
+        outs = instantiate_online_plans(episodes, dataclasses.replace(base, templates="heldout"), progress=False)
+        rot = instantiate_online_plans(episodes[:1], base, progress=False)
+        assert srv.wait_idle() == 0
+    assert [o.llm["template_id"] for o in outs] == ["p0", "p1", "p2", "p0"]
+    assert rot[0].llm["template_id"] == "t0"
+    first = PARAPHRASES["parallel"][0].split("{")[0].strip()
+    assert first and first in outs[0].llm["prompt"]
+    with pytest.raises(Exception, match="expected 'rotated' or 'heldout'"):
+        ClientConfig(templates="other")

@@ -553,7 +553,7 @@ def test_reproduce_no_schema_sends_no_schema_and_records_it(tmp_path, capsys):
     assert rec["config"]["llm"] | {"endpoint": None} == {
         "api": "openai", "endpoint": None, "model": "fake", "max_attempts": 1, "max_tokens": 512,
         "max_tokens_limit": 2048, "temperature": 0.0, "sampling_seed": 0, "use_schema": False,
-        "protocol": "paper"}     # one request, no schema: the paper's condition, named
+        "templates": "rotated", "protocol": "paper"}     # one request, no schema: the paper's condition, named
 
 
 def test_full_disk_through_the_cli_is_exit_1_with_a_clear_message(tmp_path, monkeypatch, capsys):

@@ -17,6 +17,7 @@ runs are an error: a run must never be counted twice.
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +61,8 @@ _V1: list[tuple[str, pl.DataType, bool]] = [
     ("llm.model", pl.Utf8, True),
     ("llm.endpoint", pl.Utf8, True),
     ("llm.template_id", pl.Utf8, True),
+    ("llm.protocol", pl.Utf8, True),  # derived: config.llm.protocol, or named from its attempts/schema
+    ("llm.templates", pl.Utf8, True),  # derived: "rotated" (t*), "heldout" (p*) or "custom"
     ("llm.n_attempts", pl.Int64, True),  # derived: len(attempts)
     ("llm.latency_s", pl.Float64, True),  # derived: sum over attempts
     ("llm.prompt_tokens", pl.Int64, True),  # derived: sum over attempts
@@ -143,6 +146,18 @@ def _get(rec: dict, path: tuple[str, ...]):
     return cur
 
 
+def _protocol(llm_config) -> str | None:
+    """The online condition of a record's ``config.llm`` (``llm.config.ClientConfig.protocol``)."""
+    if not isinstance(llm_config, dict):
+        return None
+    if isinstance(llm_config.get("protocol"), str):
+        return llm_config["protocol"]
+    n, schema = llm_config.get("max_attempts"), llm_config.get("use_schema")
+    if n is None or schema is None:
+        return None
+    return "paper" if n == 1 and not schema else "constrained" if schema and n > 1 else "custom"
+
+
 def _extract_v1(rec: dict, where: str) -> dict:
     """Flatten one schema-1 record; raise RecordError (with ``where``) on a contract breach."""
 
@@ -176,6 +191,16 @@ def _extract_v1(rec: dict, where: str) -> dict:
                 continue
             name = col[4:]
             attempts = llm.get("attempts")
+            if name == "protocol":
+                c = (rec.get("config") or {}).get("llm") if isinstance(rec.get("config"), dict) else None
+                value = _protocol(c)
+                out[col] = value
+                continue
+            if name == "templates":
+                tid = str(llm.get("template_id") or "")
+                out[col] = ("rotated" if re.fullmatch(r"t\d+", tid) else "heldout" if re.fullmatch(r"p\d+", tid)
+                            else "custom" if tid == "custom" else None)
+                continue
             if name in ("n_attempts", "latency_s", "prompt_tokens", "completion_tokens"):
                 if not isinstance(attempts, list) or not all(isinstance(a, dict) for a in attempts):
                     raise bad("field 'llm.attempts': expected a list of objects")

@@ -129,18 +129,25 @@ def table1(df: pl.DataFrame) -> Table:
     rows: list[dict] = []
     online = df.filter(pl.col("provenance") == "online")
     scripted = df.filter(pl.col("provenance") == "scripted")
-    if online.height:
-        paired = online.join(scripted.select("scene", "seed", "schedule"), on=["scene", "seed", "schedule"], how="semi")
+    # one pair of planning rows per online condition: protocol (paper / constrained) and wordings
+    # (rotated templates / held-out paraphrases), labelled "online (protocol, templates)"
+    conditions = (online.select("llm.protocol", "llm.templates").unique().sort("llm.protocol", "llm.templates",
+                                                                               nulls_last=True).rows()
+                  if online.height else [])
+    for protocol, templates in conditions:
+        cond = online.filter(pl.col("llm.protocol").eq_missing(protocol) & pl.col("llm.templates").eq_missing(templates))
+        label = "online" if protocol is None and templates is None else f"online ({protocol}, {templates})"
+        paired = cond.join(scripted.select("scene", "seed", "schedule"), on=["scene", "seed", "schedule"], how="semi")
         k = int(paired.get_column("plan.agreement_with_scripted").fill_null(False).sum())
-        rows.append({"evaluation": "Normalized-plan agreement", "provenance": "online", "scope": "pairs",
+        rows.append({"evaluation": "Normalized-plan agreement", "provenance": label, "scope": "pairs",
                      "plan_invalid": int((paired.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
                      **_wilson_cols(k, paired.height)})
         # the paper's "pass all checks on the first request": accepted with no re-ask
-        first = online.filter(pl.col("plan.validation.accepted").fill_null(False)
-                              & (pl.col("llm.n_attempts") == 1))
-        rows.append({"evaluation": "First-request validity", "provenance": "online", "scope": "plans",
-                     "plan_invalid": int((online.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
-                     **_wilson_cols(first.height, online.height)})
+        first = cond.filter(pl.col("plan.validation.accepted").fill_null(False)
+                            & (pl.col("llm.n_attempts") == 1))
+        rows.append({"evaluation": "First-request validity", "provenance": label, "scope": "plans",
+                     "plan_invalid": int((cond.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
+                     **_wilson_cols(first.height, cond.height)})
     for sched in SCHEDULE_ORDER:
         part = df.filter(pl.col("schedule") == sched)
         label = f"{sched.capitalize()} success"

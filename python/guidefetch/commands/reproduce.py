@@ -34,6 +34,9 @@ def add_parser(sub) -> None:
                    help="online planning condition: 'paper' = prompt-only, the first request counts (the "
                         "paper's Sec. 4); 'constrained' = JSON schema and re-asks with the validator's messages "
                         "(the default settings); records carry it in config.llm.protocol")
+    p.add_argument("--templates", default=None, choices=["rotated", "heldout"],
+                   help="instruction wordings of online plans: the four rotated templates (default) or the "
+                        "held-out paraphrases (template ids p0..p2)")
     p.add_argument("--no-schema", action="store_true",
                    help="online plans without the JSON-schema constrained output (prompt-only, as the paper "
                         "describes); default: the schema is sent (a grammar for the embedded model)")
@@ -57,7 +60,8 @@ def run(args) -> int:
     except ValueError as e:
         raise ConfigError(f"--gates: expected a JSON object; found {args.gates!r} ({e})") from None
     llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api),
-                             ("max_attempts", args.llm_max_attempts), ("concurrency", args.llm_concurrency))
+                             ("max_attempts", args.llm_max_attempts), ("concurrency", args.llm_concurrency),
+                             ("templates", args.templates))
            if v is not None}
     if args.no_schema:
         llm["use_schema"] = False

@@ -49,6 +49,9 @@ class ClientConfig:
     sampling_seed: int = 0
     # send the registry/schedule JSON schema as constrained-output format (grammar when embedded)
     use_schema: bool = True
+    # instruction wordings: "rotated" (the four templates, t{seed % 4}) or "heldout" (the held-out
+    # paraphrases, p{seed % 3}: the paper's stated next test of the language interface)
+    templates: str = "rotated"
     # plans requested at once (None: 4 for an endpoint, 1 for the embedded model, which serves one
     # request at a time); each plan keeps its own deadline, and the records do not depend on it
     concurrency: int | None = None
@@ -71,6 +74,8 @@ class ClientConfig:
                      "embedded_n_threads_batch", "embedded_n_ctx"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"llm {name}: expected >= 1, found {getattr(self, name)}")
+        if self.templates not in ("rotated", "heldout"):
+            raise ConfigError(f"--templates: expected 'rotated' or 'heldout', found {self.templates!r}")
         if self.concurrency is not None and self.concurrency < 1:
             raise ConfigError(f"llm concurrency: expected >= 1 requests in flight, found {self.concurrency}")
         if self.max_retries < 0:
@@ -148,7 +153,7 @@ class ClientConfig:
     # what decides which plans come back; the other fields (timeouts, retries, threads, context
     # size) only decide how patiently they are asked for
     PLAN_SOURCE_FIELDS = ("api", "endpoint", "model", "max_attempts", "max_tokens", "max_tokens_limit",
-                          "temperature", "sampling_seed", "use_schema")
+                          "temperature", "sampling_seed", "use_schema", "templates")
 
     def plan_source(self) -> dict:
         """The fields that decide the online plans: part of a run's configuration, so a run's

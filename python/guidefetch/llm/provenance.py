@@ -233,11 +233,15 @@ def instantiate_online_plans(episodes, client_config: ClientConfig | dict, max_w
     in_flight = [0]
     lock = threading.Lock()
 
+    from guidefetch.llm.templates import PARAPHRASES
+
     def one(scene, seed, schedule):
         with lock:
             in_flight[0] += 1
+        # held-out wordings: paraphrase seed % 3 of the schedule (recorded as template_id p{K})
+        para = seed % len(PARAPHRASES[schedule]) if client_config.templates == "heldout" else None
         try:
-            return instantiate_plan(scene, seed, schedule, client_config, client=client)
+            return instantiate_plan(scene, seed, schedule, client_config, client=client, paraphrase=para)
         finally:
             with lock:
                 in_flight[0] -= 1

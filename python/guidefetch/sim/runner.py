@@ -299,6 +299,10 @@ def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
     if isinstance(old_llm, dict) and "protocol" not in old_llm and isinstance(new_cfg.get("llm"), dict):
         # written before the protocol was named: it is derived from the fields compared anyway
         new_cfg["llm"] = {k: v for k, v in new_cfg["llm"].items() if k != "protocol"}
+    if isinstance(old_llm, dict) and "templates" not in old_llm and isinstance(new_cfg.get("llm"), dict) \
+            and new_cfg["llm"].get("templates") == "rotated":
+        # written before held-out templates could be chosen: it used the rotated ones
+        new_cfg["llm"] = {k: v for k, v in new_cfg["llm"].items() if k != "templates"}
     if isinstance(old.get("config"), dict) and "stepping" not in old["config"] and new_cfg.get("stepping") == "full":
         new_cfg.pop("stepping")             # written before stepping modes existed: it stepped in full
     diffs = _config_diffs({"backend": old.get("backend"), "config": old.get("config")},
