@@ -94,8 +94,11 @@ class Executor:
         config_json: a (partial) gate config, "{}" = defaults; route_end_xy: (nworld, NROUTE, 2)
         final waypoint per route (NaN if absent); dt_s: physics timestep."""
 
-    def step(self, snapshot: npt.NDArray[np.float64]) -> dict[str, np.ndarray]:
+    def step(self, snapshot: npt.NDArray[np.float64],
+             advance: npt.NDArray[np.bool_] | None = None) -> dict[str, np.ndarray]:
         """Advance over one snapshot (nworld, nsub, NFIELD) of every physics substep of a tick.
+        ``advance`` (bool (nworld,), optional): step only these worlds; the others keep their
+        clock and commands and their rows are not read (event stepping).
         Returns {"mode": (nworld, 2) int32, "route": (nworld, 2) int32,
         "mode_elapsed_s": (nworld, 2) float64, "active": (nworld,) bool, "sync_object": (nworld,) bool}."""
 
