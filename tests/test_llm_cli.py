@@ -117,3 +117,33 @@ def test_protocol_names_the_condition_and_refuses_contradicting_flags():
     assert ClientConfig(**ClientConfig.protocol_overrides("paper")).plan_source()["protocol"] == "paper"
     assert ClientConfig().protocol == "constrained"
     assert ClientConfig(max_attempts=1).protocol == "custom"
+
+
+def test_table1_shows_first_request_validity_and_agreement_per_protocol(tmp_path):
+    """Two small real runs of one episode set, under the paper's protocol and the constrained one,
+    against a loopback server, plus the scripted plans: Table 1 keeps the protocols apart."""
+    from guidefetch.analysis.load import load_runs
+    from guidefetch.analysis.tables import all_tables
+
+    def answer(path, body):      # a valid plan on the second request of a conversation, junk first
+        user = body["messages"][1]["content"]
+        schedule = "parallel" if "Selected schedule: parallel" in user else "sequential"
+        if len(body["messages"]) < 3:
+            return {"content": "I would send the robots somewhere."}
+        return {"content": _core.scripted_plan_json("home", schedule)}
+
+    common = ["--scenes", "home", "--seeds", "1", "--no-progress"]
+    assert main(["reproduce", *common, "--provenance", "scripted", "--out", str(tmp_path / "s")]) == 0
+    with FakeLLMServer([answer]) as srv:
+        for proto in ("paper", "constrained"):
+            assert main(["reproduce", *common, "--provenance", "online", "--protocol", proto, "--endpoint",
+                         srv.url("openai"), "--api", "openai", "--model", "fake", "--out", str(tmp_path / proto)]) == 0
+    df = load_runs([tmp_path / "s", tmp_path / "paper", tmp_path / "constrained"]).frame
+    t1 = all_tables(df)[0].frame
+    rows = {(r["evaluation"], r["provenance"]): (r["k"], r["n"]) for r in t1.iter_rows(named=True)}
+    # paper: the first answer counts and it is junk; constrained: the re-ask is accepted
+    assert rows[("First-request validity", "online (paper, rotated)")] == (0, 2)
+    assert rows[("Normalized-plan agreement", "online (paper, rotated)")] == (0, 2)
+    assert rows[("First-request validity", "online (constrained, rotated)")] == (0, 2)
+    assert rows[("Normalized-plan agreement", "online (constrained, rotated)")] == (2, 2)
+    assert any("Several online conditions" in n for n in all_tables(df)[0].notes)

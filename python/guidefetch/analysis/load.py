@@ -324,8 +324,12 @@ def load_runs(paths: list[str | Path] | str | Path) -> LoadResult:
     schema = frame_schema(versions[0])
     frame = pl.DataFrame(rows, schema=schema, strict=True)
 
+    # one record per episode and online condition: runs of one episode set under two protocols
+    # (or wordings) load together, and the tables keep the conditions apart (tables.all_tables)
+    cond = [pl.col("llm.protocol").fill_null(""), pl.col("llm.templates").fill_null("")]
     dup = (
-        frame.group_by(list(KEY))
+        frame.with_columns(cond[0].alias("_protocol"), cond[1].alias("_templates"))
+        .group_by([*KEY, "_protocol", "_templates"])
         .agg(pl.len().alias("n"), (pl.col("source") + ":" + pl.col("line").cast(pl.Utf8)).alias("at"))
         .filter(pl.col("n") > 1)
         .sort(list(KEY))
@@ -335,7 +339,8 @@ def load_runs(paths: list[str | Path] | str | Path) -> LoadResult:
         key = ", ".join(f"{k}={first[k]!r}" for k in KEY)
         msg = (f"duplicate episode key ({key}) at {' and '.join(first['at'])}"
                f"{f' (and {dup.height - 1} more duplicated keys)' if dup.height > 1 else ''}; "
-               "each (scene, seed, provenance, schedule) may appear once across the loaded runs")
+               "each (scene, seed, provenance, schedule) may appear once per online condition "
+               "(protocol, templates) across the loaded runs")
         raise RecordError(msg, [{"rule": "record.duplicate_key", "message": msg}])
     return LoadResult(frame=frame.sort(["scene", "seed", "provenance", "schedule"]),
                       sources=sources, skipped=skipped)

@@ -124,8 +124,10 @@ def _wilson_cols(k: int, n: int) -> dict:
 
 # ---------------------------------------------------------------- Table 1
 
-def table1(df: pl.DataFrame) -> Table:
-    """Normalized-plan agreement and operational success with Wilson 95 % intervals."""
+def table1(df: pl.DataFrame, success_frame: pl.DataFrame | None = None) -> Table:
+    """Normalized-plan agreement and operational success with Wilson 95 % intervals. The planning
+    rows come from ``df`` (one pair per online condition), the success rows from ``success_frame``
+    (default ``df``; it must hold one online condition)."""
     rows: list[dict] = []
     online = df.filter(pl.col("provenance") == "online")
     scripted = df.filter(pl.col("provenance") == "scripted")
@@ -148,6 +150,7 @@ def table1(df: pl.DataFrame) -> Table:
         rows.append({"evaluation": "First-request validity", "provenance": label, "scope": "plans",
                      "plan_invalid": int((cond.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
                      **_wilson_cols(first.height, cond.height)})
+    df = df if success_frame is None else success_frame
     for sched in SCHEDULE_ORDER:
         part = df.filter(pl.col("schedule") == sched)
         label = f"{sched.capitalize()} success"
@@ -493,9 +496,42 @@ def seed_spread(df: pl.DataFrame) -> Table:
     return Table("seed_spread", "Spread across seeds per scene and schedule.", frame, pl.DataFrame(disp), notes)
 
 
+PRIMARY_CONDITION = ("paper", "rotated")   # the paper's online condition
+
+
+def online_conditions(df: pl.DataFrame) -> list[tuple]:
+    """The online conditions (``llm.protocol``, ``llm.templates``) in the frame: the paper's
+    first when present, then the others in sorted order."""
+    on = df.filter(pl.col("provenance") == "online")
+    if not on.height:
+        return []
+    conds = sorted(set(on.select("llm.protocol", "llm.templates").rows()), key=lambda c: tuple(str(x) for x in c))
+    return sorted(conds, key=lambda c: c != PRIMARY_CONDITION)
+
+
+def primary_frame(df: pl.DataFrame) -> pl.DataFrame:
+    """The frame with one online condition only, the first of ``online_conditions``."""
+    conds = online_conditions(df)
+    if len(conds) <= 1:
+        return df
+    p, t = conds[0]
+    keep = (pl.col("provenance") != "online") | (pl.col("llm.protocol").eq_missing(p) & pl.col("llm.templates").eq_missing(t))
+    return df.filter(keep)
+
+
 def all_tables(df: pl.DataFrame, *, seed: int = DEFAULT_SEED) -> list[Table]:
-    """Every table of the analysis, in report order."""
-    out = [table1(df)]
+    """Every table of the analysis, in report order. With several online conditions (runs of one
+    episode set under two protocols, say), Table 1's planning rows show each condition and every
+    other row and table one of them (``primary_frame``: the paper's when present; Table 1's notes
+    name it)."""
+    conds = online_conditions(df)
+    full, df = df, primary_frame(df)
+    t1 = table1(full, success_frame=df)
+    if len(conds) > 1:
+        p, t = conds[0]
+        t1.notes.append(f"Several online conditions are loaded: the planning rows show each; the success rows and "
+                        f"every other table use one condition, online ({p}, {t}).")
+    out = [t1]
     out += [table2(df, prov, seed=seed) for prov in provenances_of(df)]
     if df.filter(pl.col("provenance") == "scripted").height:
         out.append(table3(df))
