@@ -40,6 +40,8 @@ def main(argv=None) -> int:
     ap.add_argument("--concurrency", default="1,4")
     ap.add_argument("--endpoint", default=None)
     ap.add_argument("--model", default="smollm2")
+    ap.add_argument("--server-args", default="", help="extra arguments for llama_cpp.server, e.g. "
+                    "'--n_batch 1 --n_ubatch 1' (prompts evaluated token by token)")
     ap.add_argument("--out", default=None, help="write the numbers as JSON here")
     args = ap.parse_args(argv)
     from guidefetch.llm.config import ClientConfig
@@ -57,7 +59,8 @@ def main(argv=None) -> int:
             port = s.getsockname()[1]
         proc = subprocess.Popen([sys.executable, "-m", "llama_cpp.server", "--model", str(find_gguf()), "--host",
                                  "127.0.0.1", "--port", str(port), "--n_threads", "2", "--n_ctx", "4096",
-                                 "--model_alias", args.model], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                 "--model_alias", args.model, *args.server_args.split()],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         url = f"http://127.0.0.1:{port}/v1"
         for _ in range(240):
             try:
@@ -70,6 +73,7 @@ def main(argv=None) -> int:
         base = dict(api="openai", endpoint=url, model=args.model, max_attempts=1)
         instantiate_online_plans(eps[:1], ClientConfig(**base), progress=False)      # negotiate
         res = {"endpoint": url, "server": "llama-cpp-python" if proc else "given", "plans": len(eps),
+               "server_args": args.server_args,
                "loadavg": os.getloadavg(), "cpus": os.cpu_count(), "runs": {}}
         recs = {}
         for n in [int(x) for x in args.concurrency.split(",")]:
