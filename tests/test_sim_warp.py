@@ -319,17 +319,10 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
         assert d < 3e-3, f"{s}: separation warp vs cpu differs by {d} m during the lift (max cpu {sep_c[i].max()})"
 
 
-@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
-def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
-    """Two worlds navigate (guider) and carry (fetcher) with the object synchronized to the end
-    effector from tick 3 / 5 (the sync capture in ``control_tick``'s fetcher thread, the imposed
-    pose in ``tick_finish``); world 1 finishes at tick 20. On warp's CPU device every snapshot row
-    must equal the CPU backend's (the fused substep/snapshot kernels), the carried object must
-    move, and the finished world's rows and state must stay put. (Warp's CPU device runs the
-    threads one after another, so a race between a world's two ``control_tick`` threads can only
-    show on a GPU: ``test_gpu_ticks_match_cpu_backend``.)"""
+def _home_hospital_backends():
+    """A warp (warp's CPU device) and a cpu backend over the same two worlds, home and hospital,
+    both parallel, stabilized."""
     from guidefetch import _core
-    from guidefetch.sim import controllers as K
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_cpu import CpuBackend
     from guidefetch.sim.backend_warp import WarpBackend
@@ -342,6 +335,21 @@ def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
     for b in (wb, cb):
         b.set_executor_config(gates)
         b.stabilize()
+    return wb, cb
+
+
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
+    """Two worlds navigate (guider) and carry (fetcher) with the object synchronized to the end
+    effector from tick 3 / 5 (the sync capture in ``control_tick``'s fetcher thread, the imposed
+    pose in ``tick_finish``); world 1 finishes at tick 20. On warp's CPU device every snapshot row
+    must equal the CPU backend's (the fused substep/snapshot kernels), the carried object must
+    move, and the finished world's rows and state must stay put. (Warp's CPU device runs the
+    threads one after another, so a race between a world's two ``control_tick`` threads can only
+    show on a GPU: ``test_gpu_ticks_match_cpu_backend``.)"""
+    from guidefetch.sim import controllers as K
+
+    wb, cb = _home_hospital_backends()
     out: dict[str, list] = {"warp": [], "cpu": []}
     qpos = []
     for t in range(30):
@@ -369,20 +377,9 @@ def test_event_stepped_rows_match_the_cpu_backend():
     (rigid rows from their anchors, on the device by ``_rigid_row``), worlds held (not advanced,
     each on its own clock), and worlds the physics steps again after being frozen (``_apply_roots``
     restores the frozen state). Every row of every advanced world must equal the CPU backend's."""
-    from guidefetch import _core
     from guidefetch.sim import controllers as K
-    from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.backend_cpu import CpuBackend
-    from guidefetch.sim.backend_warp import WarpBackend
-    from guidefetch.sim.perturb import perturbation
 
-    ws = [WorldSpec("home", "parallel", perturbation("home", 0)),
-          WorldSpec("hospital", "parallel", perturbation("hospital", 1))]
-    gates = json.loads(_core.gate_config_json())
-    wb, cb = WarpBackend(ws, device="cpu"), CpuBackend(ws)
-    for b in (wb, cb):
-        b.set_executor_config(gates)
-        b.stabilize()
+    wb, cb = _home_hospital_backends()
     n_adv = np.zeros(2, int)
     for t in range(30):
         adv = np.array([True, not 12 <= t < 16])

@@ -147,15 +147,16 @@ def _get(rec: dict, path: tuple[str, ...]):
 
 
 def _protocol(llm_config) -> str | None:
-    """The online condition of a record's ``config.llm`` (``llm.config.ClientConfig.protocol``)."""
+    """The online condition of a record's ``config.llm``: its ``protocol``, or for records written
+    before it was named, the one its attempts and schema make (``llm.config.protocol_of``)."""
+    from guidefetch.llm.config import protocol_of
+
     if not isinstance(llm_config, dict):
         return None
     if isinstance(llm_config.get("protocol"), str):
         return llm_config["protocol"]
     n, schema = llm_config.get("max_attempts"), llm_config.get("use_schema")
-    if n is None or schema is None:
-        return None
-    return "paper" if n == 1 and not schema else "constrained" if schema and n > 1 else "custom"
+    return None if n is None or schema is None else protocol_of(n, schema)
 
 
 def _extract_v1(rec: dict, where: str) -> dict:

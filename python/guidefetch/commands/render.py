@@ -66,14 +66,9 @@ def render_episode(rec: dict, args):
     renderer = cam = d = m = None
     k = 0
     every = 1
-    run = replay(rec)
-    res = None
-    while True:
-        try:
-            be, commands, simulated = next(run)
-        except StopIteration as stop:
-            res = stop.value
-            break
+    ex = None
+    stopped = False
+    for be, ex, commands, simulated in replay(rec):
         if renderer is None:
             m = be.models[0]
             d = mujoco.MjData(m)
@@ -97,9 +92,11 @@ def render_episode(rec: dict, args):
             renderer.update_scene(d, cam)
             frames.append(renderer.render().copy())
         if args.max_seconds is not None and be.time_s >= args.max_seconds:
+            stopped = True
             break
     if renderer is not None:
         renderer.close()
-    if res is None:   # stopped early (--max-seconds): the verdict so far
+    if stopped or ex is None:   # stopped early (--max-seconds): no verdict yet
         return frames, (None, None)
+    res = json.loads(ex.results_json()[0])
     return frames, (bool(res["success"]), res["first_failed_gate"])

@@ -18,6 +18,15 @@ APIS = ("openai", "ollama", "embedded")
 # validator's messages; any other combination of attempts and schema is "custom"
 PROTOCOLS = {"paper": {"max_attempts": 1, "use_schema": False},
              "constrained": {"max_attempts": 3, "use_schema": True}}
+
+
+def protocol_of(max_attempts: int, use_schema: bool) -> str:
+    """The named condition (``PROTOCOLS``) of these settings, else ``"custom"``."""
+    if max_attempts == 1 and not use_schema:
+        return "paper"
+    if use_schema and max_attempts > 1:
+        return "constrained"
+    return "custom"
 ENV_ENDPOINT = "GUIDEFETCH_LLM_ENDPOINT"
 ENV_MODEL = "GUIDEFETCH_LLM_MODEL"
 ENV_API = "GUIDEFETCH_LLM_API"
@@ -118,12 +127,8 @@ class ClientConfig:
 
     @property
     def protocol(self) -> str:
-        """The named condition this configuration is (``PROTOCOLS``), else ``"custom"``."""
-        if self.max_attempts == 1 and not self.use_schema:
-            return "paper"
-        if self.use_schema and self.max_attempts > 1:
-            return "constrained"
-        return "custom"
+        """The named condition this configuration is (:func:`protocol_of`)."""
+        return protocol_of(self.max_attempts, self.use_schema)
 
     @staticmethod
     def protocol_overrides(protocol: str, max_attempts: int | None = None, use_schema: bool | None = None) -> dict:

@@ -500,10 +500,7 @@ class WarpBackend:
             self.t_route, self.t_s, self.t_xy, self.t_yaw, self.travelled, self.phase, self.was_sync,
             self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
             self.mocap_seq, self.progress, d.ctrl])
-        snap_in = [d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
-                   self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw]
-        contacts_in = [d.nacon, d.contact.geom, d.contact.worldid, d.contact.type, self.m.geom_bodyid, self.kid,
-                       self._constraint_bit, self.pad]
+        snap_in, contacts_in = self._snapshot_inputs(), self._contact_inputs()
         for k in range(ns):
             wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
                                                        self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
@@ -518,6 +515,18 @@ class WarpBackend:
         wp.launch(WK.advance_clock, dim=n, inputs=[self.cmd_dev, self.clock, self.par, ns])
         wp.copy(self.snap_host, self.snap_dev)
         wp.copy(self.overflow_host, d.overflow)
+
+    def _snapshot_inputs(self) -> list:
+        """The arrays the snapshot-row kernels read (``_snapshot_row``'s arguments after ``cmd``)."""
+        d = self.d
+        return [d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
+                self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw]
+
+    def _contact_inputs(self) -> list:
+        """``pad_contacts``' arguments."""
+        d = self.d
+        return [d.nacon, d.contact.geom, d.contact.worldid, d.contact.type, self.m.geom_bodyid, self.kid,
+                self._constraint_bit, self.pad]
 
     def _capture(self, fn):
         wp = self.wp
@@ -573,14 +582,10 @@ class WarpBackend:
         with wp.ScopedDevice(self.device):
             settle = np.zeros((self.nworld, WK.NCMD))
             settle[:, WK.CMD_ACTIVE] = settle[:, WK.CMD_PHYS] = 1.0
-            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=[d.nacon, d.contact.geom, d.contact.worldid,
-                                                               d.contact.type, self.m.geom_bodyid, self.kid,
-                                                               self._constraint_bit, self.pad])
+            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=self._contact_inputs())
             wp.launch(WK.settled_anchor, dim=self.nworld, inputs=[
-                d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
-                self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw,
-                self.t_yaw, wp.array(settle, dtype=wp.float64), self.snap_dev, d.qvel, d.qacc_warmstart,
-                self.frozen_qvel, self.frozen_qacc])
+                *self._snapshot_inputs(), self.t_yaw, wp.array(settle, dtype=wp.float64), self.snap_dev, d.qvel,
+                d.qacc_warmstart, self.frozen_qvel, self.frozen_qacc])
             wp.synchronize_device(self.device)
 
     def _pack_commands(self, commands: dict[str, np.ndarray], adv: np.ndarray | None = None,

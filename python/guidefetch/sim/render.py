@@ -200,41 +200,29 @@ def offscreen_renderer_problem() -> str | None:
 # --------------------------------------------------------------------------- replays of records
 def replay(rec: dict):
     """Re-execute a run record's episode on the CPU backend (its plan, perturbation,
-    configuration and stepping mode), one control tick at a time. Yields ``(backend, commands,
-    physics)`` after every tick (``physics``: the tick was simulated, not computed); the caller may
-    stop early. The generator's return value is the executor's result for the episode."""
+    configuration and stepping mode; ``runner.build_batch``, ``stepping.Stepper``), one control
+    tick at a time. Yields ``(backend, executor, commands, simulated)`` after every tick
+    (``simulated``: the physics stepped it, not computed); the caller may stop early and read the
+    episode's result from ``executor.results_json()``."""
     import json
+    from types import SimpleNamespace
 
     from guidefetch import _core
-    from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.backend_cpu import CpuBackend
+    from guidefetch.runs import Episode
     from guidefetch.sim.controllers import ControllerConfig
-    from guidefetch.sim.runner import registry_ids
-    from guidefetch.sim.stepping import EventSchedule
+    from guidefetch.sim.runner import build_batch
+    from guidefetch.sim.stepping import Stepper
 
     cfg = rec["config"]
     ctrl = ControllerConfig(**{k: v for k, v in cfg["controller"].items() if k in ControllerConfig.__dataclass_fields__})
-    w = WorldSpec(rec["scene"], rec["schedule"], rec["perturbation"])
-    be = CpuBackend([w], controller=ctrl, nthread=1)
-    be.set_executor_config(cfg["gates"])
-    ids = registry_ids(rec["scene"])
-    compiled = _core.compile_plan(json.dumps(rec["plan"]["normalized"]), rec["schedule"])
-    ex = _core.Executor([compiled], [rec["schedule"]], [ids["pickup"]], [ids["final"]], [ids["object"]],
-                        json.dumps(cfg["gates"]), np.ascontiguousarray(be.route_end_xy()), be.dt_s)
-    be.stabilize()
-    schedule = EventSchedule(1) if cfg.get("stepping", "full") == "event" else None
+    e = Episode(rec["scene"], rec["seed"], rec["provenance"], rec["schedule"])
+    plan = SimpleNamespace(compiled=_core.compile_plan(json.dumps(rec["plan"]["normalized"]), rec["schedule"]))
+    be, ex = build_batch([e], {e.key: plan}, [rec["perturbation"]], ctrl, cfg["gates"], "cpu", {"nthread": 1})
+    stepper = Stepper(be, ex, cfg.get("stepping", "full"))
     commands = ex.commands()
     while not ex.done():
-        if schedule is None:
-            be.tick(commands)
-            commands = ex.step(be.last_snapshot)
-            phys = np.ones(1, dtype=bool)
-        else:
-            adv, phys = schedule.plan(commands)
-            be.tick(commands, adv, phys)
-            commands = ex.step(be.last_snapshot, adv)
-        yield be, commands, bool(phys[0])
-    return json.loads(ex.results_json()[0])
+        _, commands, phys = stepper.tick(commands)
+        yield be, ex, commands, bool(phys[0])
 
 
 def frame_data(be, d, simulated: bool) -> None:
@@ -263,7 +251,7 @@ def hold_end_still(rec: dict, width: int = 640, height: int = 480) -> tuple[np.n
 
     d = None
     last = None
-    for be, commands, simulated in replay(rec):
+    for be, _, commands, simulated in replay(rec):
         mode = int(commands["mode"][0, 1])
         if d is None:
             d = mujoco.MjData(be.models[0])

@@ -276,6 +276,34 @@ def _config_diffs(old, new, prefix: str = "") -> list[str]:
     return [f"{prefix[:-1]}: {short(old)} -> {short(new)}"]
 
 
+# Configuration keys a manifest written before them lacks, and the value their absence implies
+# (_DERIVED: not recorded then, or derived from fields that are compared anyway).
+_DERIVED = object()
+LEGACY_CONFIG: dict[tuple[str, ...], object] = {
+    ("llm",): _DERIVED,                 # before the plan source was recorded
+    ("perturbation_scale",): 1.0,       # before the scale existed: it ran at 1
+    ("stepping",): "full",              # before stepping modes existed: it stepped in full
+    ("llm", "protocol"): _DERIVED,      # before the protocol was named (attempts and schema say it)
+    ("llm", "templates"): "rotated",    # before held-out templates could be chosen
+}
+
+
+def _without_legacy_keys(old_cfg, new_cfg: dict) -> dict:
+    """``new_cfg`` less the keys an older manifest ``old_cfg`` lacks where their value is the one
+    that absence implies (``LEGACY_CONFIG``), so a legacy run resumes under today's defaults."""
+    new = json.loads(json.dumps(new_cfg))
+    for path, implied in LEGACY_CONFIG.items():
+        o, n = old_cfg, new
+        for k in path[:-1]:
+            o = o.get(k) if isinstance(o, dict) else None
+            n = n.get(k) if isinstance(n, dict) else None
+        key = path[-1]
+        if isinstance(o, dict) and isinstance(n, dict) and key not in o and key in n \
+                and (implied is _DERIVED or n[key] == implied):
+            del n[key]
+    return new
+
+
 def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
     """A run's records must share one backend and one configuration: refuse to resume a run
     written with others (every gate threshold, controller and sim constant, and the LLM plan
@@ -289,22 +317,7 @@ def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
         return                      # unreadable manifest: the records themselves carry their config
     if not isinstance(old, dict) or "backend" not in old or "config" not in old:
         return                      # not a run manifest of this schema: nothing to compare against
-    new_cfg = dict(config)
-    if isinstance(old.get("config"), dict) and "llm" not in old["config"]:
-        new_cfg.pop("llm", None)    # a manifest from before the plan source was recorded
-    if isinstance(old.get("config"), dict) and "perturbation_scale" not in old["config"] \
-            and new_cfg.get("perturbation_scale") == 1.0:
-        new_cfg.pop("perturbation_scale")   # written before the scale existed: it ran at 1
-    old_llm = (old.get("config") or {}).get("llm") if isinstance(old.get("config"), dict) else None
-    if isinstance(old_llm, dict) and "protocol" not in old_llm and isinstance(new_cfg.get("llm"), dict):
-        # written before the protocol was named: it is derived from the fields compared anyway
-        new_cfg["llm"] = {k: v for k, v in new_cfg["llm"].items() if k != "protocol"}
-    if isinstance(old_llm, dict) and "templates" not in old_llm and isinstance(new_cfg.get("llm"), dict) \
-            and new_cfg["llm"].get("templates") == "rotated":
-        # written before held-out templates could be chosen: it used the rotated ones
-        new_cfg["llm"] = {k: v for k, v in new_cfg["llm"].items() if k != "templates"}
-    if isinstance(old.get("config"), dict) and "stepping" not in old["config"] and new_cfg.get("stepping") == "full":
-        new_cfg.pop("stepping")             # written before stepping modes existed: it stepped in full
+    new_cfg = _without_legacy_keys(old.get("config"), config)
     diffs = _config_diffs({"backend": old.get("backend"), "config": old.get("config")},
                           json.loads(json.dumps({"backend": backend, "config": new_cfg})))
     if diffs:
@@ -340,25 +353,18 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
     be, ex = build_batch(eps, plans, [it.pert for it in items], controller, gates, backend_name, backend_kw)
     build_s = time.perf_counter() - t_build
     t_loop = time.perf_counter()
-    from guidefetch.sim.stepping import EventSchedule
+    from guidefetch.sim.stepping import Stepper
 
     commands = ex.commands()
-    schedule = EventSchedule(len(eps)) if stepping == "event" else None
+    stepper = Stepper(be, ex, stepping)
     written = np.zeros(len(eps), dtype=bool)
     bar = tqdm(total=len(eps), unit="ep", desc=f"{backend_name} x{len(eps)}", disable=not progress,
                dynamic_ncols=True, mininterval=1.0)
     ticks = physics_ticks = 0
     t_ep0 = time.perf_counter()
     while True:
-        if schedule is None:
-            snap = be.tick(commands)
-            commands = ex.step(snap)
-            physics_ticks += 1
-        else:
-            adv, phys = schedule.plan(commands)
-            snap = be.tick(commands, adv, phys)
-            commands = ex.step(snap, adv)
-            physics_ticks += bool(phys.any())
+        _, commands, phys = stepper.tick(commands)
+        physics_ticks += bool(phys.any())
         ticks += 1
         finished = ~commands["active"] & ~written
         if finished.any():

@@ -68,6 +68,25 @@ class EventSchedule:
         return active, self._none
 
 
+class Stepper:
+    """One control tick of a batch (backend ``be``, executor ``ex``) under a stepping mode:
+    ``snapshot, commands, physics = stepper.tick(commands)``, ``physics`` (bool ``(nworld,)``)
+    saying which worlds the physics stepped. ``full`` calls the backend and executor without masks."""
+
+    def __init__(self, be, ex, stepping: str):
+        self.be, self.ex = be, ex
+        self.schedule = EventSchedule(be.nworld) if stepping == "event" else None
+        self._every = np.ones(be.nworld, dtype=bool)
+
+    def tick(self, commands: dict[str, np.ndarray]):
+        if self.schedule is None:
+            snap = self.be.tick(commands)
+            return snap, self.ex.step(snap), self._every
+        adv, phys = self.schedule.plan(commands)
+        snap = self.be.tick(commands, adv, phys)
+        return snap, self.ex.step(snap, adv), phys
+
+
 def _rot(v: np.ndarray, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]
 
