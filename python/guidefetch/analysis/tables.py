@@ -505,8 +505,8 @@ def online_conditions(df: pl.DataFrame) -> list[tuple]:
     on = df.filter(pl.col("provenance") == "online")
     if not on.height:
         return []
-    conds = sorted(set(on.select("llm.protocol", "llm.templates").rows()), key=lambda c: tuple(str(x) for x in c))
-    return sorted(conds, key=lambda c: c != PRIMARY_CONDITION)
+    conds = set(on.select("llm.protocol", "llm.templates").rows())
+    return sorted(conds, key=lambda c: (c != PRIMARY_CONDITION, tuple(str(x) for x in c)))
 
 
 def primary_frame(df: pl.DataFrame) -> pl.DataFrame:

@@ -26,6 +26,7 @@ normalized scripted reference of the same (scene, schedule) on canonical JSON; f
 from __future__ import annotations
 
 import json
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -36,6 +37,7 @@ from guidefetch.llm.clients import Deadline, LLMRequestError, make_client
 from guidefetch.llm.config import ClientConfig
 from guidefetch.llm.prompts import build_prompt, reask_message
 from guidefetch.llm.schema import plan_json_schema
+from guidefetch.llm.templates import PARAPHRASES
 
 PROVENANCE = "online"
 OUTCOMES = ("accepted", "rejected", "truncated", "error")
@@ -228,12 +230,8 @@ def instantiate_online_plans(episodes, client_config: ClientConfig | dict, max_w
         tqdm = None
     bar = tqdm(total=len(episodes), desc=f"online plans ({client.name}, {workers} at a time)", unit="plan",
                disable=not progress or None) if tqdm else None
-    import threading
-
     in_flight = [0]
     lock = threading.Lock()
-
-    from guidefetch.llm.templates import PARAPHRASES
 
     def one(scene, seed, schedule):
         with lock:
