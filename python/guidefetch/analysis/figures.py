@@ -88,8 +88,19 @@ def makespan_figure(df: pl.DataFrame, prov: str):
         if p.height:
             ms, mp = float(p["makespan_s_seq"].median()), float(p["makespan_s_par"].median())
             ax.plot([0, 1], [ms, mp], color="k", lw=2.4, marker="s", ms=5, label="median")
-            ax.text(0.5, 0.95, f"median {100.0 * (mp - ms) / ms:+.1f} %", transform=ax.transAxes,
-                    ha="center", va="top", fontsize=9, bbox={"fc": "white", "ec": "0.8", "pad": 2})
+            # the seeds' spread, so that a panel whose seed lines coincide says so; the text sits in
+            # the corner the median line leaves free
+            sd = (float(p["makespan_s_seq"].std() or 0.0), float(p["makespan_s_par"].std() or 0.0))
+            right = mp <= ms
+            ax.text(0.95 if right else 0.05, 0.95, f"median {100.0 * (mp - ms) / ms:+.1f} %\n"
+                    f"seed SD {sd[0]:.2f} / {sd[1]:.2f} s", transform=ax.transAxes,
+                    ha="right" if right else "left", va="top", fontsize=8,
+                    bbox={"fc": "white", "ec": "0.8", "pad": 2})
+        if not p.height:     # say so rather than draw an empty unit axis
+            n_ok = df.filter((pl.col("provenance") == prov) & (pl.col("scene") == scene) & pl.col("success")).height
+            ax.text(0.5, 0.5, f"no seed with both schedules successful\n({n_ok} successful episodes)",
+                    transform=ax.transAxes, ha="center", va="center", fontsize=9)
+            ax.set_yticks([])
         ax.set_xticks([0, 1], ["sequential", "parallel"])
         ax.set_xlim(-0.3, 1.3)
         ax.set_title(f"{scene} (n={p.height} pairs)")
@@ -110,7 +121,7 @@ def failure_bars(df: pl.DataFrame, out_dir: Path) -> list[Path]:
 
 def failure_figure(df: pl.DataFrame):
     cases = failure_cases(df)
-    fig, ax = plt.subplots(figsize=(6.8, 3.4))
+    fig, ax = plt.subplots(figsize=(8.4, 3.4))
     groups = [(sc, sch) for sc in scenes_of(df) for sch in SCHEDULE_ORDER
               if df.filter((pl.col("scene") == sc) & (pl.col("schedule") == sch)).height]
     n_cases = df.select("scene", "schedule", "seed").unique().height
@@ -203,10 +214,11 @@ def layout_figure(scene: str):
         _box(ax, geo["pickup"]["support"], SUPPORT_COLOR, 2)
         for b in geo["final"]["seat"]:
             _box(ax, b, SEAT_COLOR, 2)
-        for key, dy in (("pickup", -1), ("final", 1)):
+        for key in ("pickup", "final"):
             st = geo[key]
             box = st["support"] if key == "pickup" else st["seat"][0]
             cx, cy = box["center"][:2]
+            dy = -1 if cy > 0.5 * (y0 + y1) else 1      # label toward the room's middle, clear of the title
             ax.annotate(st["station"], (cx, cy), xytext=(0, 14 * dy), textcoords="offset points", ha="center",
                         va="bottom" if dy > 0 else "top", fontsize=8, zorder=6,
                         bbox={"fc": "white", "ec": "0.6", "pad": 1.5, "alpha": 0.9})
