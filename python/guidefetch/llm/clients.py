@@ -190,6 +190,7 @@ class HTTPChatClient:
         """One request, negotiating the structured-output mode (module doc): a refused format is
         retried at once in the next mode, and the refusals go into the result's ``errors``."""
         refused: list[dict] = []
+        started = time.monotonic()
         while True:
             mode = self._mode(schema)
             try:
@@ -200,7 +201,7 @@ class HTTPChatClient:
                                 "message": f"HTTP {e.status} from {self.url} refused response_format {mode!r}"
                                            f"{'; trying ' + repr(nxt) if nxt else ''}: {e.text[:ERROR_BODY_CHARS]}"})
                 if nxt is None:
-                    raise LLMRequestError(refused[-1]["message"], refused, 0.0) from None
+                    raise LLMRequestError(refused[-1]["message"], refused, time.monotonic() - started) from None
                 continue
             res.errors = refused + res.errors
             res.structured_output = mode

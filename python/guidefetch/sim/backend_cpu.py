@@ -60,18 +60,6 @@ class ModelIndex:
         self.leg_phase = np.array([self.LEG_PHASE[leg] for leg in self.LEGS])
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
-
-
-def _rot2(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], -1)
-
-
 class CpuBackend:
     """C MuJoCo backend (see module docstring)."""
 
@@ -412,17 +400,17 @@ class CpuBackend:
             w = idx[new]
             prev = self.last_snapshot[w, -1]
             rel = prev[:, F["object_x"]:F["object_z"] + 1] - prev[:, F["ee_x"]:F["ee_z"] + 1]
-            self.sync_rel[w, :2] = _rot2(rel[:, :2], -yaw_prev[new])
+            self.sync_rel[w, :2] = K.rot2(rel[:, :2], -yaw_prev[new])
             self.sync_rel[w, 2] = rel[:, 2]
-            self.sync_q[w] = _quat_mul(K.yaw_to_quat(-yaw_prev[new]), prev[:, F["object_qw"]:F["object_qz"] + 1])
+            self.sync_q[w] = K.quat_mul(K.yaw_to_quat(-yaw_prev[new]), prev[:, F["object_qw"]:F["object_qz"] + 1])
         if sync.any():
             w = idx[sync]
             pos = sens[sync, -1, ee_a:ee_a + 3].copy()
-            pos[:, :2] += _rot2(self.sync_rel[w, :2], root_yaw[sync])
+            pos[:, :2] += K.rot2(self.sync_rel[w, :2], root_yaw[sync])
             pos[:, 2] += self.sync_rel[w, 2]
             st = state[sync, -1]
             st[:, q0:q0 + 3] = pos
-            st[:, q0 + 3:q0 + 7] = _quat_mul(K.yaw_to_quat(root_yaw[sync]), self.sync_q[w])
+            st[:, q0 + 3:q0 + 7] = K.quat_mul(K.yaw_to_quat(root_yaw[sync]), self.sync_q[w])
             st[:, v0:v0 + 6] = 0.0
             state[sync, -1] = st
         self._was_sync[idx] = sync

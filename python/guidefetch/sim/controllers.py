@@ -214,6 +214,20 @@ class RouteTransport:
         return xy, yaw, progress
 
 
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Quaternion product ``a * b``, ``(w, x, y, z)`` on the last axis (broadcasting)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def rot2(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """``v[..., :2]`` turned by ``yaw`` about +z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], -1)
+
+
 def yaw_to_quat(yaw: np.ndarray) -> np.ndarray:
     """Heading about +z → quaternion ``(w, x, y, z)``, shape ``yaw.shape + (4,)``."""
     q = np.zeros(yaw.shape + (4,))

@@ -87,10 +87,6 @@ class Stepper:
         return snap, self.ex.step(snap, adv), phys
 
 
-def _rot(v: np.ndarray, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]
-
-
 def rigid_rows(out: np.ndarray, anchor: np.ndarray, anchor_yaw: np.ndarray, F: dict[str, int],
                times: np.ndarray, guider_xy: np.ndarray, fetcher_xy: np.ndarray, fetcher_yaw: np.ndarray,
                guider_prog: np.ndarray, fetcher_prog: np.ndarray, sync: np.ndarray) -> None:
@@ -109,28 +105,17 @@ def rigid_rows(out: np.ndarray, anchor: np.ndarray, anchor_yaw: np.ndarray, F: d
     out[:, :, F["fetcher_route_progress"]] = fetcher_prog
     root_a = np.stack([anchor[:, F["fetcher_x"]], anchor[:, F["fetcher_y"]]], -1)[:, None, :]
     dyaw = fetcher_yaw - anchor_yaw[:, None]
-    c, s = np.cos(dyaw), np.sin(dyaw)
     moved = [("ee_x", np.ones(len(anchor), dtype=bool)), ("object_x", sync), ("grasp_ref_x", sync)]
     for name, sel in moved:
-        if not sel.any():
-            continue
-        i = F[name]
-        rel = anchor[sel, None, i:i + 2] - root_a[sel]
-        x, y = _rot(rel, c[sel], s[sel])
-        o = out[sel]
-        o[:, :, i] = fetcher_xy[sel, :, 0] + x
-        o[:, :, i + 1] = fetcher_xy[sel, :, 1] + y
-        out[sel] = o
+        if sel.any():
+            i = F[name]
+            o = out[sel]
+            o[:, :, i:i + 2] = fetcher_xy[sel] + K.rot2(anchor[sel, None, i:i + 2] - root_a[sel], dyaw[sel])
+            out[sel] = o
     if sync.any():
         q = F["object_qw"]
-        half = 0.5 * dyaw[sync]
-        qa = anchor[sync, q:q + 4][:, None, :]
-        aw, az = np.cos(half), np.sin(half)        # yaw quaternion (aw, 0, 0, az) times qa
         o = out[sync]
-        o[:, :, q] = aw * qa[..., 0] - az * qa[..., 3]
-        o[:, :, q + 1] = aw * qa[..., 1] - az * qa[..., 2]
-        o[:, :, q + 2] = aw * qa[..., 2] + az * qa[..., 1]
-        o[:, :, q + 3] = aw * qa[..., 3] + az * qa[..., 0]
+        o[:, :, q:q + 4] = K.quat_mul(K.yaw_to_quat(dyaw[sync]), anchor[sync, None, q:q + 4])
         out[sync] = o
 
 

@@ -121,7 +121,7 @@ def route_sample(wpts: wp.array4d[wp.float64], cum: wp.array3d[wp.float64],
 
 @wp.func
 def quat_mul64(a: wp.vec4d, b: wp.vec4d) -> wp.vec4d:
-    """(w, x, y, z) product, as ``backend_cpu._quat_mul``."""
+    """(w, x, y, z) product, as ``controllers.quat_mul``."""
     return wp.vec4d(a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
                     a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
                     a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
