@@ -458,6 +458,8 @@ def hold_trace_figure(records: list[dict]):
             for v, name in _thresholds(recs[0])[key]:
                 ax.axhline(v, color="k", ls="--", lw=0.8)
                 ax.text(grid[-1] if len(grid) else 0, v, f" {name}", fontsize=7, va="bottom", ha="right")
+                lo, hi = ax.get_ylim()
+                ax.set_ylim(lo, max(hi, v + 0.1 * (hi - lo)))     # room for the label above the line
             if hs:
                 ax.axvline(float(np.median(hs)), color="0.5", lw=0.8, ls=":")
             if j == 0:
@@ -478,8 +480,9 @@ def hold_trace_figure(records: list[dict]):
 
 # --------------------------------------------------------------------------- outcome stills
 def outcome_class(rec: dict) -> str | None:
-    """The record's outcome class among episodes that reached the hold: ``verified_retention``
-    (success), else its first failed gate; None for episodes that never lifted."""
+    """The record's outcome class among episodes that lifted: ``verified_retention`` (success),
+    else its first failed gate; None for episodes that never lifted. (A still needs the hold:
+    classes that ended in the lift are skipped with a note by ``outcome_stills``.)"""
     if not rec.get("lift"):
         return None
     return "verified_retention" if rec.get("success") else str(rec.get("first_failed_gate"))
