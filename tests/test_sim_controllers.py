@@ -2,6 +2,7 @@
 import numpy as np
 
 from guidefetch.sim import controllers as K
+from guidefetch.vocab import ROUTE, Mode
 
 
 def _table():
@@ -16,7 +17,7 @@ def test_only_a_subset_moves_and_each_follows_its_own_route():
     t = _table()
     start = np.array([[0.0, 0.0], [5.0, 5.0], [-2.0, 0.0]])
     tr = K.RouteTransport(t, start, np.array([0.0, np.pi / 2, -np.pi / 2]), np.zeros((3, 2)), 1.0, 0.1, yaw_rate_rps=100)
-    mode = np.array([K.IDLE, K.MOVE, K.MOVE])
+    mode = np.array([Mode.IDLE, Mode.MOVE, Mode.MOVE])
     route = np.array([-1, 3, 3])
     for _ in range(100):
         xy, yaw, prog = tr.advance(mode, route, 4, 0.05)
@@ -29,7 +30,7 @@ def test_only_a_subset_moves_and_each_follows_its_own_route():
 
 def test_route_end_and_lengths_are_per_world():
     t = _table()
-    r = K.ROUTE_NAMES.index("fetcher.start_pickup")
+    r = ROUTE["fetcher.start_pickup"]
     assert np.allclose(t.end_xy[:, r], [[1, 1], [5, 9], [0, -4]])
     assert np.allclose(t.length_m[:, r], [2.0, 4.0, 6.0])
     assert np.isnan(t.end_xy[0, 0]).all()
@@ -39,6 +40,6 @@ def test_turns_in_place_before_driving_off_heading():
     t = _table()
     tr = K.RouteTransport(t, np.array([[0.0, 0.0]] * 3), np.array([np.pi, np.pi, np.pi]), np.zeros((3, 2)), 1.0, 0.1,
                           yaw_rate_rps=1.0)
-    xy, yaw, prog = tr.advance(np.array([K.MOVE, K.IDLE, K.IDLE]), np.array([3, -1, -1]), 4, 0.05)
+    xy, yaw, prog = tr.advance(np.array([Mode.MOVE, Mode.IDLE, Mode.IDLE]), np.array([3, -1, -1]), 4, 0.05)
     # route heads +x while the robot faces -x: it turns (0.2 rad in 0.2 s) without translating
     assert np.allclose(xy[0, -1], [0, 0]) and abs(abs(yaw[0, -1]) - (np.pi - 0.2)) < 1e-9

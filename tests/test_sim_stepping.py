@@ -19,6 +19,7 @@ from guidefetch.sim import controllers as K
 from guidefetch.sim.controllers import ControllerConfig
 from guidefetch.sim.runner import run_batch
 from guidefetch.sim.stepping import EventSchedule, check_stepping, compare_records, rigid_rows
+from guidefetch.vocab import Mode
 
 F = {f: i for i, f in enumerate(_core.SNAPSHOT_FIELDS)}
 
@@ -93,17 +94,17 @@ def test_compare_records_reports_each_kind_of_difference():
 
 def test_event_schedule_runs_every_world_to_its_window_then_the_windows_together_then_the_rest():
     s = EventSchedule(3)
-    mode = np.array([[K.NAVIGATE, K.MOVE], [K.PARKED, K.STAGE], [K.IDLE, K.MOVE]])
+    mode = np.array([[Mode.NAVIGATE, Mode.MOVE], [Mode.PARKED, Mode.STAGE], [Mode.IDLE, Mode.MOVE]])
     cmd = {"active": np.array([True, True, True]), "mode": mode}
     adv, phys = s.plan(cmd)
     assert adv.tolist() == [True, False, True] and not phys.any()      # world 1 waits in its window
-    mode[0, 1], mode[2, 1] = K.APPROACH, K.STAGE
+    mode[0, 1], mode[2, 1] = Mode.APPROACH, Mode.STAGE
     adv, phys = s.plan(cmd)
     assert adv.tolist() == [True, True, True] and phys.tolist() == [True, True, True]
-    mode[0, 1] = K.CARRY                                                 # world 0 left its window
+    mode[0, 1] = Mode.CARRY                                                 # world 0 left its window
     adv, phys = s.plan(cmd)
     assert adv.tolist() == [False, True, True] and phys.tolist() == [False, True, True]
-    mode[1, 1], mode[2, 1] = K.CARRY, K.CARRY
+    mode[1, 1], mode[2, 1] = Mode.CARRY, Mode.CARRY
     cmd["active"] = np.array([True, True, False])                       # world 2 ended
     adv, phys = s.plan(cmd)
     assert adv.tolist() == [True, True, False] and not phys.any()

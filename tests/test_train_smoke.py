@@ -17,7 +17,7 @@ pytest.importorskip("rsl_rl")
 pytest.importorskip("tensordict")
 
 from guidefetch.train import config as TC  # noqa: E402
-from guidefetch.train.policy import ExportedPolicy  # noqa: E402
+from guidefetch.sim.policy import ExportedPolicy  # noqa: E402
 from guidefetch.train.runner import train_task  # noqa: E402
 
 

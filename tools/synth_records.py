@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-SCENES = ("home", "supermarket", "hospital")
-SCHEDULES = ("sequential", "parallel")
-PROVENANCES = ("scripted", "online")
+from guidefetch import PROVENANCES, SCENES, SCHEDULES, _core
+from guidefetch.vocab import ROUTES
+
 STATIONS = {  # scene -> (pickup station g_p, final station g_f)
     "home": ("kitchen_counter", "sofa_seat"),
     "supermarket": ("coffee_stand", "checkout_bench"),
@@ -43,11 +43,8 @@ MAKESPAN_S = {"home": (114.0, 69.0), "supermarket": (84.0, 68.0), "hospital": (2
 SUCCESS_P = 0.80
 # first failed gate of a failure, with weights (the paper's 19 / 15 / 3)
 FAIL_GATES = (("hold.grasp_reference", 19), ("hold.tilt", 15), ("hold.final_contact", 3))
-GATES = {"lift_min_m": 0.03, "hold_s": 2.0, "hold_retained_min_m": 0.02, "contact_fraction_min": 0.9,
-         "tilt_max_deg": 17.0, "grasp_ref_max_m": 0.25, "separation_min_m": 0.005,
-         "navigate_timeout_s": 600.0, "episode_timeout_s": 900.0}
-SEGMENTS = ("fetcher.start_final", "fetcher.final_pickup", "fetcher.start_pickup",
-            "fetcher.pickup_final", "guider.start_final")
+GATES = json.loads(_core.gate_config_json())   # the executor's defaults, the records' config.gates
+SEGMENTS = ROUTES
 
 
 def _plan(scene: str, schedule: str) -> dict:
@@ -74,22 +71,26 @@ def _case(rng: np.random.Generator, scene: str, schedule: str) -> dict:
     peak = rng.normal(0.068, 0.003)
     retained = peak - abs(rng.normal(0.006, 0.002))
     lift = {"peak_rise_m": peak, "retained_rise_m": retained,
-            "contact_fraction": float(rng.uniform(0.95, 1.0)), "final_contact": True,
-            "min_separation_m": float(rng.uniform(0.03, 0.06)), "max_tilt_deg": float(rng.uniform(2.0, 12.0)),
-            "max_grasp_ref_distance_m": float(rng.uniform(0.02, 0.12))}
+            "contact_fraction": float(rng.uniform(min(1.0, GATES["hold_contact_fraction_min"] + 0.05), 1.0)),
+            "final_contact": True,
+            "min_separation_m": float(rng.uniform(0.03, 0.06)),
+            "max_tilt_deg": float(rng.uniform(2.0, 0.7 * GATES["tilt_max_deg"])),
+            "max_grasp_ref_distance_m": float(rng.uniform(0.02, 0.5 * GATES["grasp_ref_distance_max_m"]))}
     if not success:
         names, weights = zip(*FAIL_GATES)
         gate = str(rng.choice(names, p=np.array(weights) / sum(weights)))
         failed = [gate]
         if gate == "hold.grasp_reference":
-            lift["max_grasp_ref_distance_m"] = float(rng.uniform(0.26, 0.40))
+            ref = GATES["grasp_ref_distance_max_m"]
+            lift["max_grasp_ref_distance_m"] = float(rng.uniform(1.04 * ref, 1.6 * ref))
         elif gate == "hold.tilt":
-            lift["max_tilt_deg"] = float(rng.uniform(17.5, 30.0))
+            lift["max_tilt_deg"] = float(rng.uniform(GATES["tilt_max_deg"] + 0.5, GATES["tilt_max_deg"] + 13.0))
         else:
             lift["final_contact"] = False
-            lift["contact_fraction"] = float(rng.uniform(0.6, 0.85))
+            lift["contact_fraction"] = float(rng.uniform(0.5 * GATES["hold_contact_fraction_min"],
+                                                         GATES["hold_contact_fraction_min"] - 0.02))
             if rng.random() < 2 / 3:  # the paper: two of three also exceed tilt
-                lift["max_tilt_deg"] = float(rng.uniform(17.5, 25.0))
+                lift["max_tilt_deg"] = float(rng.uniform(GATES["tilt_max_deg"] + 0.5, GATES["tilt_max_deg"] + 8.0))
                 failed.append("hold.tilt")
     used = (["fetcher.start_final", "fetcher.final_pickup", "fetcher.pickup_final"] if seq
             else ["guider.start_final", "fetcher.start_pickup", "fetcher.pickup_final"])

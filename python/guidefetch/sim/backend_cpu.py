@@ -21,6 +21,7 @@ from guidefetch.sim import controllers as K
 from guidefetch.sim.backend import WorldSpec
 from guidefetch.sim.model import build_mission_model, snapshot_sensor_layout
 from guidefetch.sim.registry import scene_geometry
+from guidefetch.vocab import Mode
 
 SPEC_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 SPEC_MOCAP = int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
@@ -172,7 +173,7 @@ class CpuBackend:
         from pathlib import Path
 
         from guidefetch.sim.lidar import BatchLidar, scene_boxes
-        from guidefetch.train.policy import NavPolicy
+        from guidefetch.sim.policy import NavPolicy
 
         where = Path(gait.split(":", 1)[1]) if ":" in gait else Path(__file__).resolve().parents[1] / "policies"
         path = where / "guider_nav.npz" if where.is_dir() else where.parent / "guider_nav.npz"
@@ -189,7 +190,7 @@ class CpuBackend:
 
     def _nav_step(self, mode: np.ndarray, route: np.ndarray) -> None:
         nav = self.nav
-        active = (mode == K.NAVIGATE) & ~self.parked
+        active = (mode == Mode.NAVIGATE) & ~self.parked
         started = active & (route != self.nav_route)
         if started.any():
             nav.reset(started)

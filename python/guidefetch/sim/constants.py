@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import os
 
+from guidefetch import vocab as _vocab
+
 # --- integration -------------------------------------------------------------------------------
 TIMESTEP_S = 0.005            # 200 Hz physics, the paper's clock
 INTEGRATOR = "implicitfast"   # implicit actuator damping (kv) is stable at 5 ms; mujoco_warp supports it
@@ -244,8 +246,7 @@ PAPER_ROUTE_TOTALS_M = {
     "supermarket": {"sequential": 14.86, "parallel": 16.76},
     "hospital": {"sequential": 68.25, "parallel": 40.60},
 }
-ROUTE_NAMES = ("guider.start_final", "fetcher.start_final", "fetcher.final_pickup",
-               "fetcher.start_pickup", "fetcher.pickup_final")   # index = route id (ARCHITECTURE.md)
+ROUTE_NAMES = _vocab.ROUTES   # index = route id: guidefetch._core.ROUTES (kept here: records' config.sim lists it)
 SCHEDULE_ROUTES = {
     "sequential": ("fetcher.start_final", "fetcher.final_pickup", "fetcher.pickup_final"),
     "parallel": ("guider.start_final", "fetcher.start_pickup", "fetcher.pickup_final"),

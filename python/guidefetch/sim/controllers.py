@@ -23,10 +23,10 @@ import math
 import numpy as np
 
 from guidefetch.sim import constants as C
+from guidefetch.vocab import NROUTE, ROUTES, Mode
 
-# Executor mode codes (docs/ARCHITECTURE.md; mirrored from guidefetch._core.MODES at import time)
-IDLE, NAVIGATE, MOVE, STAGE, APPROACH, CLOSE, LIFT, HOLD, CARRY, PARKED, DONE = range(11)
-MOVING_MODES = (NAVIGATE, MOVE, CARRY)
+# Executor mode codes: guidefetch.vocab.Mode, built from guidefetch._core.MODES
+MOVING_MODES = (Mode.NAVIGATE, Mode.MOVE, Mode.CARRY)
 # Arm keyframe slots of ``keys (nworld, NKEY, 6)`` (solved by sim/grasp.py, blended by arm_targets):
 # stow, stage, the approach line's APPROACH_SEGMENTS + 1 points from pregrasp to grasp, lift
 APPROACH_SEGMENTS = 4
@@ -34,8 +34,6 @@ K_STOW, K_STAGE, K_PREGRASP = 0, 1, 2
 K_GRASP = K_PREGRASP + APPROACH_SEGMENTS
 K_LIFT = K_GRASP + 1
 NKEY = K_LIFT + 1
-ROUTE_NAMES = C.ROUTE_NAMES
-NROUTE = len(ROUTE_NAMES)
 
 
 @dataclasses.dataclass
@@ -70,13 +68,13 @@ class RouteTable:
 
     def __init__(self, routes_per_world: list[dict[str, list]]):
         nworld = len(routes_per_world)
-        wmax = max((len(r[n]) for r in routes_per_world for n in r if n in ROUTE_NAMES), default=2)
+        wmax = max((len(r[n]) for r in routes_per_world for n in r if n in ROUTES), default=2)
         self.waypoints = np.zeros((nworld, NROUTE, wmax, 2))
         self.cum_m = np.zeros((nworld, NROUTE, wmax))
         self.count = np.zeros((nworld, NROUTE), dtype=np.int64)
         self.length_m = np.full((nworld, NROUTE), np.nan)
         for w, routes in enumerate(routes_per_world):
-            for r, name in enumerate(ROUTE_NAMES):
+            for r, name in enumerate(ROUTES):
                 if name not in routes:
                     continue
                 pts = np.asarray(routes[name], dtype=float)[:, :2]
@@ -270,13 +268,13 @@ def gait_from_config(kind: str, robot: str = "guider", **kw):
 
     ``"scripted"``: :class:`ScriptedGait`. ``"policy"``: the committed trained policy
     ``guidefetch/policies/<robot>_gait.npz``; ``"policy:<dir or file>"``: a policy from elsewhere
-    (``<dir>/<robot>_gait.npz``). Policies are numpy-only (:mod:`guidefetch.train.policy`)."""
+    (``<dir>/<robot>_gait.npz``). Policies are numpy-only (:mod:`guidefetch.sim.policy`)."""
     if kind == "scripted":
         return ScriptedGait(**kw)
     if kind == "policy" or kind.startswith("policy:"):
         from pathlib import Path
 
-        from guidefetch.train.policy import PolicyGait
+        from guidefetch.sim.policy import PolicyGait
 
         where = Path(kind.split(":", 1)[1]) if ":" in kind else Path(__file__).resolve().parents[1] / "policies"
         path = where / f"{robot}_gait.npz" if where.is_dir() else where
@@ -304,11 +302,11 @@ def arm_targets(mode: np.ndarray, elapsed: np.ndarray, keys: np.ndarray, phase_s
         u = np.clip(u, 0.0, 1.0)
         return u * u * (3 - 2 * u)
 
-    sel = mode == STAGE
+    sel = mode == Mode.STAGE
     if sel.any():
         u = smooth(elapsed[sel] / max(phase_s["stage_s"], 1e-9))[:, None]
         q[sel] = stow[sel] + u * (stage[sel] - stow[sel])
-    sel = mode == APPROACH
+    sel = mode == Mode.APPROACH
     if sel.any():
         half = 0.5 * phase_s["approach_s"]
         e = elapsed[sel]
@@ -319,18 +317,18 @@ def arm_targets(mode: np.ndarray, elapsed: np.ndarray, keys: np.ndarray, phase_s
         a, b = keys[w, K_PREGRASP + seg], keys[w, K_PREGRASP + seg + 1]
         on_line = a + (v - seg)[:, None] * (b - a)
         q[sel] = np.where(e[:, None] < half, stage[sel] + u1 * (pre[sel] - stage[sel]), on_line)
-    sel = mode == CLOSE
+    sel = mode == Mode.CLOSE
     q[sel] = grasp[sel]
-    sel = mode == LIFT
+    sel = mode == Mode.LIFT
     if sel.any():
         u = smooth(elapsed[sel] / max(phase_s["lift_s"], 1e-9))[:, None]
         q[sel] = grasp[sel] + u * (lift[sel] - grasp[sel])
-    held = np.isin(mode, (HOLD, CARRY, DONE))
+    held = np.isin(mode, (Mode.HOLD, Mode.CARRY, Mode.DONE))
     q[held] = lift[held]
     jaw = np.full(mode.shape, float(jaw_open_rad))
-    sel = mode == CLOSE
+    sel = mode == Mode.CLOSE
     jaw[sel] = jaw_open_rad + smooth(elapsed[sel] / close_s) * (jaw_closed_rad - jaw_open_rad)
-    jaw[np.isin(mode, (LIFT, HOLD, CARRY, DONE))] = jaw_closed_rad
+    jaw[np.isin(mode, (Mode.LIFT, Mode.HOLD, Mode.CARRY, Mode.DONE))] = jaw_closed_rad
     if fault_open:
         jaw[:] = jaw_open_rad
     return q, jaw

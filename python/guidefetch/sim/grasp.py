@@ -33,7 +33,8 @@ import numpy as np
 from guidefetch.sim import constants as C
 from guidefetch.sim import robots
 from guidefetch.sim.controllers import (APPROACH_SEGMENTS, K_GRASP, K_LIFT, K_PREGRASP, K_STAGE,  # noqa: F401
-                                        K_STOW, NKEY, STAGE)
+                                        K_STOW, NKEY)
+from guidefetch.vocab import Mode
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,7 +188,7 @@ class RegisteredAlignment:
         self.base_pose = np.full((n, 7), np.nan)     # where each world's base was when it aligned
 
     def due(self, fetcher_mode: np.ndarray) -> np.ndarray:
-        return np.nonzero((fetcher_mode == STAGE) & ~self.solved)[0]
+        return np.nonzero((fetcher_mode == Mode.STAGE) & ~self.solved)[0]
 
     def solve(self, worlds: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray) -> None:
         """Solve ``worlds`` for bases at ``base_pos (m, 3)`` / ``base_quat (m, 4)``."""
@@ -219,7 +220,6 @@ def run_grasp_trial(scene: str, schedule: str = "parallel", rec: dict | None = N
     plans = scripted_plans([e])
     be, ex = build_batch([e], plans, [rec], controller, gate_overrides, "cpu", {})
     from guidefetch.sim.backend_cpu import SPEC_STATE
-    from guidefetch.sim.controllers import APPROACH
 
     m = be.models[0]
     d = mujoco.MjData(m)
@@ -227,7 +227,7 @@ def run_grasp_trial(scene: str, schedule: str = "parallel", rec: dict | None = N
     commands = ex.commands()
     tick = 0
     while not ex.done():
-        in_approach = commands["mode"][0, 1] == APPROACH
+        in_approach = commands["mode"][0, 1] == Mode.APPROACH
         be.tick(commands)
         if in_approach:      # the state at the end of this APPROACH tick
             mujoco.mj_setState(m, d, be.state[0], SPEC_STATE)

@@ -247,7 +247,7 @@ def hold_end_still(rec: dict, width: int = 640, height: int = 480) -> tuple[np.n
     """A still of the record's episode at the end of its hold (the last HOLD tick, or the tick
     its world ended in during the hold), from a camera beside the gripper looking at the handle
     and the support. Returns ``(rgb (height, width, 3), {"time_s", "fetcher_mode"})``."""
-    from guidefetch.sim import controllers as K
+    from guidefetch.vocab import Mode
 
     d = None
     last = None
@@ -255,10 +255,10 @@ def hold_end_still(rec: dict, width: int = 640, height: int = 480) -> tuple[np.n
         mode = int(commands["mode"][0, 1])
         if d is None:
             d = mujoco.MjData(be.models[0])
-        if mode == K.HOLD or (last is not None and last[1] == K.HOLD):
+        if mode == Mode.HOLD or (last is not None and last[1] == Mode.HOLD):
             frame_data(be, d, simulated)
             last = (be.time_s, mode)
-            if mode != K.HOLD:          # the tick the hold ended in (passed or failed)
+            if mode != Mode.HOLD:          # the tick the hold ended in (passed or failed)
                 break
         elif last is not None:
             break

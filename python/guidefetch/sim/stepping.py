@@ -26,9 +26,10 @@ from __future__ import annotations
 import numpy as np
 
 from guidefetch.sim import controllers as K
+from guidefetch.vocab import Mode
 
 STEPPING_MODES = ("full", "event")
-WINDOW_MODES = (K.STAGE, K.APPROACH, K.CLOSE, K.LIFT, K.HOLD)
+WINDOW_MODES = (Mode.STAGE, Mode.APPROACH, Mode.CLOSE, Mode.LIFT, Mode.HOLD)
 
 
 def check_stepping(stepping: str, gait: str = "scripted") -> str:

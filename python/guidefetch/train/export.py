@@ -1,4 +1,4 @@
-"""Export of a trained rsl-rl actor to the numpy inference format of :mod:`guidefetch.train.policy`."""
+"""Export of a trained rsl-rl actor to the numpy inference format of :mod:`guidefetch.sim.policy`."""
 from __future__ import annotations
 
 import json
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from guidefetch.train.policy import FORMAT
+from guidefetch.sim.policy import FORMAT
 
 
 def actor_arrays(actor) -> dict[str, np.ndarray]:

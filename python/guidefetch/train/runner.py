@@ -9,7 +9,7 @@ Output directory layout (``--out DIR``):
 
 - ``checkpoints/model_<it>.pt``, ``checkpoints/latest.pt`` — rsl-rl state + iteration + config
 - ``log.csv``, ``learning_curve.png``, ``summary.json`` (evaluation, thresholds, times, card)
-- ``policy.npz`` — the numpy inference export (:mod:`guidefetch.train.policy`)
+- ``policy.npz`` — the numpy inference export (:mod:`guidefetch.sim.policy`)
 """
 from __future__ import annotations
 
