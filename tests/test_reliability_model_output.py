@@ -119,7 +119,7 @@ class ScriptedClient:
         self.budgets: list[int] = []
 
     def chat(self, messages, schema, max_tokens, deadline):
-        from guidefetch.llm.clients import ChatResult
+        from guidefetch.llm.base import ChatResult
 
         self.budgets.append(max_tokens)
         text, finish = self.answers[min(len(self.budgets) - 1, len(self.answers) - 1)]

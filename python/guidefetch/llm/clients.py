@@ -27,10 +27,10 @@ import json
 import socket
 import threading
 import time
-from dataclasses import dataclass, field
 from urllib.parse import urlsplit
 
 from guidefetch.errors import ConfigError, GuideFetchError
+from guidefetch.llm.base import ChatResult, Deadline
 from guidefetch.llm.config import ClientConfig
 
 USER_AGENT = "guidefetch-llm/1"
@@ -54,36 +54,8 @@ class LLMUnavailable(GuideFetchError, RuntimeError):
     """No model can answer: the embedded model is not installed and no endpoint is configured."""
 
 
-@dataclass
-class ChatResult:
-    text: str
-    finish_reason: str | None  # "stop", "length", or what the server said
-    prompt_tokens: int | None
-    completion_tokens: int | None
-    latency_s: float
-    # transport errors that were retried before this response arrived
-    errors: list[dict] = field(default_factory=list)
-    # how the output was constrained: "json_schema", "json_object", "prompt" (OpenAI-compatible),
-    # "format" (Ollama), "grammar" (embedded), "none" (no schema sent)
-    structured_output: str | None = None
-
-
 # OpenAI-compatible structured-output modes, tried in this order (module doc)
 STRUCTURED_MODES = ("json_schema", "json_object", "prompt")
-
-
-class Deadline:
-    """Monotonic wall-clock budget shared by every attempt of one plan."""
-
-    def __init__(self, seconds: float):
-        self.seconds = seconds
-        self._end = time.monotonic() + seconds
-
-    def remaining(self) -> float:
-        return self._end - time.monotonic()
-
-    def expired(self) -> bool:
-        return self.remaining() <= 0
 
 
 def _retry_after_s(value: str | None) -> float | None:

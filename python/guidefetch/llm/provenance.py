@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 from guidefetch.errors import PlanParseError, PlanValidationError
-from guidefetch.llm.clients import Deadline, LLMRequestError, make_client
+from guidefetch.llm.base import Deadline
+from guidefetch.llm.clients import LLMRequestError, make_client
 from guidefetch.llm.config import ClientConfig
 from guidefetch.llm.prompts import build_prompt, reask_message
 from guidefetch.llm.schema import plan_json_schema
