@@ -38,6 +38,7 @@ import polars as pl  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
+from guidefetch import vocab  # noqa: E402
 from guidefetch.analysis.config import SCHEDULE_ORDER  # noqa: E402
 from guidefetch.analysis.tables import common_success_pairs, failure_cases, provenances_of, scenes_of  # noqa: E402
 
@@ -222,7 +223,7 @@ def layout_figure(scene: str):
             ax.annotate(st["station"], (cx, cy), xytext=(0, 14 * dy), textcoords="offset points", ha="center",
                         va="bottom" if dy > 0 else "top", fontsize=8, zorder=6,
                         bbox={"fc": "white", "ec": "0.6", "pad": 1.5, "alpha": 0.9})
-        robots = ("fetcher",) if sch == "sequential" else ("guider", "fetcher")
+        robots = ("fetcher",) if sch == "sequential" else vocab.ROBOTS
         for r in robots:
             s = geo["starts"][r]
             h = ax.plot(s["x"], s["y"], "o" if r == "guider" else "s", color=ROUTE_COLORS[r], ms=8, mec="k",
@@ -283,7 +284,7 @@ def timeline_stats(recs: list[dict]) -> dict[str, list[dict]]:
     """Per robot, the median phase sequence of ``recs``: the most common sequence of modes, and
     over the episodes that have it each phase's median start and end and the 10/90 % of its end."""
     out: dict[str, list[dict]] = {}
-    for robot in ("guider", "fetcher"):
+    for robot in vocab.ROBOTS:
         seqs = [tuple(m for m, _, _ in phases(r)[robot]) for r in recs]
         if not seqs or not any(seqs):
             out[robot] = []

@@ -24,20 +24,15 @@ from pathlib import Path
 
 import polars as pl
 
+from guidefetch import vocab
 from guidefetch.analysis.config import PROVENANCE_ORDER, SCHEDULE_ORDER
 from guidefetch.errors import RecordError
 
 RECORDS_FILE = "records.jsonl"
 KEY = ("scene", "seed", "provenance", "schedule")
 
-# record segment names, in the executor's route enumeration order (docs/ARCHITECTURE.md)
-ROUTES = (
-    "guider.start_final",
-    "fetcher.start_final",
-    "fetcher.final_pickup",
-    "fetcher.start_pickup",
-    "fetcher.pickup_final",
-)
+# record segment names, in the executor's route enumeration order
+ROUTES = vocab.ROUTES
 TERMINALS = ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")
 LIFT_FLOATS = (
     "peak_rise_m", "retained_rise_m", "contact_fraction", "min_separation_m",

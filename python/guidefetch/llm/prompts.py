@@ -105,7 +105,7 @@ def _readable(ident: str) -> str:
 def instruction_for(view: SceneView, schedule: str, seed: int = 0, instruction: str | None = None,
                     paraphrase: int | None = None) -> tuple[str, str]:
     """(instruction text, template_id): ``t{seed % 4}``, ``p{K}`` or ``custom``."""
-    _check_schedule(schedule)
+    check_schedule(schedule)
     if instruction is not None:
         if not instruction.strip():
             raise ConfigError("instruction: expected non-empty text, found an empty string")
@@ -121,7 +121,7 @@ def instruction_for(view: SceneView, schedule: str, seed: int = 0, instruction: 
     return TEMPLATES[schedule][k].format(**fill), template_id(k)
 
 
-def _check_schedule(schedule: str) -> None:
+def check_schedule(schedule: str) -> None:
     if schedule not in SCHEDULES:
         raise ConfigError(f"schedule: expected one of {', '.join(SCHEDULES)}, found {schedule!r}")
 

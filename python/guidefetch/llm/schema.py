@@ -9,7 +9,7 @@ can be rejected (e.g. the guider assigned to grasp).
 """
 from __future__ import annotations
 
-from guidefetch.llm.prompts import SKILLS, _check_schedule, scene_view
+from guidefetch.llm.prompts import SKILLS, check_schedule, scene_view
 
 # nominal dependency levels per schedule (paper §4.1: parallel 2+1+1, sequential 1+1+1+1)
 N_LEVELS = {"parallel": 3, "sequential": 4}
@@ -32,7 +32,7 @@ def _action_schema(robots, skills, targets, steps, params) -> dict:
 
 
 def plan_json_schema(scene: str, schedule: str) -> dict:
-    _check_schedule(schedule)
+    check_schedule(schedule)
     view = scene_view(scene)
     steps = range(1, N_LEVELS[schedule] + 1)
     no_params = {"type": "object", "properties": {}, "required": [], "additionalProperties": False}

@@ -1,0 +1,84 @@
+"""One source per vocabulary: every mode, route, robot and snapshot field Python uses is built from
+``guidefetch._core``, and the package's import structure stays one-way."""
+from __future__ import annotations
+
+import ast
+import importlib.util
+import re
+from pathlib import Path
+
+from guidefetch import _core, vocab
+from guidefetch.sim import constants as C
+from guidefetch.sim import controllers as K
+
+REPO = Path(__file__).resolve().parents[1]
+PKG = REPO / "python" / "guidefetch"
+
+
+def _sources() -> list[Path]:
+    return sorted(PKG.rglob("*.py"))
+
+
+def test_modes_routes_robots_and_fields_are_the_cores():
+    assert {m.name: m.value for m in vocab.Mode} == dict(_core.MODES)
+    assert vocab.ROUTES == tuple(_core.ROUTES) and C.ROUTE_NAMES is vocab.ROUTES
+    assert vocab.ROUTE == {r: i for i, r in enumerate(_core.ROUTES)} and vocab.NROUTE == _core.NROUTE
+    assert vocab.ROBOTS == tuple(_core.ROBOTS)
+    assert vocab.SNAPSHOT_FIELDS == tuple(_core.SNAPSHOT_FIELDS) and vocab.NFIELD == _core.NFIELD
+    for i, name in enumerate(_core.SNAPSHOT_FIELDS):
+        assert vocab.Field[name.upper()] == i
+    assert vocab.Field.OBJECT == _core.SNAPSHOT_FIELDS.index("object_x")
+    assert vocab.Field.OBJECT_Q == _core.SNAPSHOT_FIELDS.index("object_qw")
+    assert all(isinstance(m, vocab.Mode) for m in K.MOVING_MODES)
+
+
+def test_the_vocab_stub_is_generated_from_the_core():
+    spec = importlib.util.spec_from_file_location("gen_vocab_stub", REPO / "tools" / "gen_vocab_stub.py")
+    assert spec and spec.loader
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    assert gen.TARGET.read_text(encoding="utf-8") == gen.render(), "run python tools/gen_vocab_stub.py"
+
+
+def test_no_source_types_a_vocabulary_out_again():
+    """A second spelling of a vocabulary is a literal run of its names (or ``range(len(MODES))``)."""
+    runs = {
+        "routes": r'"guider\.start_final",\s*"fetcher\.start_final"',
+        "snapshot fields": r'"guider_x",\s*"guider_y"',
+        "modes": r"IDLE,\s*NAVIGATE,\s*MOVE|=\s*range\(11\)",
+        "robots": r'\(\s*"guider",\s*"fetcher"\s*\)\s*$',
+    }
+    found = []
+    for path in _sources():
+        text = path.read_text(encoding="utf-8")
+        for what, pattern in runs.items():
+            if re.search(pattern, text, flags=re.MULTILINE):
+                found.append(f"{path.relative_to(REPO)}: {what}")
+    assert not found, f"hand-typed vocabulary copies (use guidefetch.vocab): {found}"
+
+
+def _imports(path: Path):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("guidefetch"):
+            yield node.module, [a.name for a in node.names]
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("guidefetch"):
+                    yield a.name, []
+
+
+def test_sim_does_not_import_train():
+    bad = [f"{p.relative_to(REPO)} imports {mod}" for p in sorted((PKG / "sim").rglob("*.py"))
+           for mod, _ in _imports(p) if mod.startswith("guidefetch.train")]
+    assert not bad, bad
+
+
+def test_no_module_imports_another_modules_private_name():
+    bad = []
+    for p in _sources() + sorted((REPO / "tools").glob("*.py")) + sorted((REPO / "benchmarks").glob("*.py")):
+        for mod, names in _imports(p):
+            private = [n for n in names if n.startswith("_") and not n.startswith("__") and n != "_core"]
+            if private:
+                bad.append(f"{p.relative_to(REPO)}: from {mod} import {', '.join(private)}")
+    assert not bad, bad
