@@ -7,6 +7,7 @@ this stub spells their members out for mypy. It is generated, never edited:
 """
 from __future__ import annotations
 
+import enum
 import sys
 from pathlib import Path
 
@@ -28,7 +29,7 @@ def render() -> str:
            "from enum import IntEnum, StrEnum", ""]
     for name in vocab.__all__:
         obj = getattr(vocab, name)
-        if isinstance(obj, type):
+        if isinstance(obj, type) and issubclass(obj, enum.Enum):
             base = "StrEnum" if issubclass(obj, str) else "IntEnum"
             out += _enum(name, base, dict(obj.__members__))
     for name in vocab.__all__:

@@ -77,8 +77,9 @@ def _case(rng: np.random.Generator, scene: str, schedule: str) -> dict:
             "max_tilt_deg": float(rng.uniform(2.0, 0.7 * GATES["tilt_max_deg"])),
             "max_grasp_ref_distance_m": float(rng.uniform(0.02, 0.5 * GATES["grasp_ref_distance_max_m"]))}
     if not success:
-        names, weights = zip(*FAIL_GATES)
-        gate = str(rng.choice(names, p=np.array(weights) / sum(weights)))
+        names = [g for g, _ in FAIL_GATES]
+        weights = np.array([w for _, w in FAIL_GATES], dtype=float)
+        gate = str(rng.choice(names, p=weights / weights.sum()))
         failed = [gate]
         if gate == "hold.grasp_reference":
             ref = GATES["grasp_ref_distance_max_m"]
@@ -170,6 +171,7 @@ def _record(scene: str, seed: int, prov: str, schedule: str, case: dict | None, 
             "makespan_s": None, "sim_time_s": 0.0, "lift": None,
             "paths_m": {"guider": None, "fetcher": 0.0, "total": 0.0},
             "segments_m": {k: None for k in SEGMENTS}}
+    assert case is not None, "a valid plan's episode has a drawn case"
     actions, sim_time = _actions(plan, case, schedule)
     ok = case["success"]
     return base | {
