@@ -1,22 +1,23 @@
 """Build the warp backend's CUDA kernels for sm_90 (H100/H200) HERE, without a GPU, and pack them
 as a warp kernel-cache tarball for the device host.
 
-Why: on a fresh device machine the first warp backend compiles every mujoco_warp kernel that our
-model configuration specializes (81 s on an H100, 93 s on an H200, third session), out of the
-session's 30 device minutes. warp keys its kernel cache by a hash of each module's code and
+Why: on a fresh GPU host the first warp backend compiles every mujoco_warp kernel that our
+model configuration specializes (81 s on an H100, 93 s on an H200; BENCHMARKS.md), before the
+first tick. warp keys its kernel cache by a hash of each module's code and
 options, not by the device, so modules compiled ahead of time with NVRTC (which needs no driver)
 land under the same names the device looks up.
 
 How: one mission tick and one physics step run eagerly on warp's CPU device, which builds every
 kernel module a tick launches; each is then compiled with ``wp.compile_aot_module(arch=90)`` into
-the local kernel cache, and the cache entries this run wrote are packed into ``--out``
-(``.device/b/caches/warp-kernelcache-*.tar.xz`` is what ``.device/b/install.sh`` unpacks).
+the local kernel cache, and the cache entries this run wrote are packed into ``--out``; unpack
+the tarball into the device host's warp kernel cache directory (docs/GPU.md, "Installing on an
+offline GPU host").
 
 Caveat: a mujoco_warp kernel whose code depends on the device (CUDA-only branches chosen at
 launch) hashes differently on the GPU and is still compiled there; ``compile_s`` in the bench
 record says how much was left.
 
-    python tools/stage_kernel_cache.py --out .device/b/caches/warp-kernelcache-guidefetch.tar.xz
+    python tools/stage_kernel_cache.py --out dist/warp-kernelcache-guidefetch.tar.xz
 """
 from __future__ import annotations
 

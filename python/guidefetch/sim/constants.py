@@ -40,11 +40,11 @@ NJMAX_STANDING_PER_WORLD = 192
 # 100 iterations at tolerance 1e-8 (float64). Why a cap: one batched step runs the solver loop
 # until the LAST of the N worlds converges, and in float32 a grasping world needs up to 6-12
 # iterations where a standing one needs 1; every iteration is ~10 kernel launches (~58 us at 360
-# worlds on an H200). History (docs/GPU.md, "Newton iteration cap"):
-# - cap 3 (the default, since session 2): a mission tick 5.68 -> 4.52 ms on an H200 (first 5000 ticks); against
+# worlds on an H200). Measurements (docs/GPU.md, "Newton iteration cap"; former arm model):
+# - cap 3 (the default): a mission tick 5.68 -> 4.52 ms on an H200 (first 5000 ticks); against
 #   the uncapped warp solve every lift/hold gate value moved by <= 8 um and <= 0.005 deg.
-# - cap 2, measured in session 7 and NOT the default: the 360-world mission loop 55.2 -> 49.7 s on an
-#   H100 (same call, docs/results/h100_profile_attribution.json), 360/360 successes either way;
+# - cap 2, NOT the default: the 360-world mission loop 55.2 -> 49.7 s on an
+#   H100 (one run, docs/results/h100_profile_attribution.json), 360/360 successes either way;
 #   against the float64 CPU backend on the 180 scripted paper episodes, 180/180 verdicts agree at
 #   both caps, but the largest gate-value differences grow from 20 to 75 um (separation) and
 #   0.012 to 0.051 deg (tilt), and a carried cup's orientation drifts from the CPU's by 2.5e-4 (a
