@@ -13,6 +13,7 @@ import argparse
 import importlib
 import json
 import sys
+from types import ModuleType
 
 # subcommand name -> module under guidefetch.commands
 COMMANDS = {
@@ -30,8 +31,8 @@ COMMANDS = {
 }
 
 
-def _available() -> dict[str, object]:
-    mods = {}
+def _available() -> dict[str, ModuleType]:
+    mods: dict[str, ModuleType] = {}
     for name, mod in COMMANDS.items():
         try:
             mods[name] = importlib.import_module(f"guidefetch.commands.{mod}")
@@ -42,7 +43,7 @@ def _available() -> dict[str, object]:
     return mods
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict[str, object]]:
+def build_parser() -> tuple[argparse.ArgumentParser, dict[str, ModuleType]]:
     parser = argparse.ArgumentParser(prog="guidefetch", description=__doc__.splitlines()[0])
     from guidefetch import __version__
 

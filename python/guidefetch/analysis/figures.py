@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import warnings
 from pathlib import Path
+from typing import cast
 
 import matplotlib
 
@@ -35,8 +36,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from guidefetch import vocab  # noqa: E402
 from guidefetch.analysis.config import SCHEDULE_ORDER  # noqa: E402
@@ -87,11 +90,13 @@ def makespan_figure(df: pl.DataFrame, prov: str):
         for a, b in zip(p["makespan_s_seq"], p["makespan_s_par"]):
             ax.plot([0, 1], [a, b], color="0.55", lw=0.7, alpha=0.35, marker="o", ms=2.5)
         if p.height:
-            ms, mp = float(p["makespan_s_seq"].median()), float(p["makespan_s_par"].median())
+            # Float64 columns: polars types median()/std() for every dtype, they return floats here
+            ms, mp = float(cast(float, p["makespan_s_seq"].median())), float(cast(float, p["makespan_s_par"].median()))
             ax.plot([0, 1], [ms, mp], color="k", lw=2.4, marker="s", ms=5, label="median")
             # the seeds' spread, so that a panel whose seed lines coincide says so; the text sits in
             # the corner the median line leaves free
-            sd = (float(p["makespan_s_seq"].std() or 0.0), float(p["makespan_s_par"].std() or 0.0))
+            sd = (float(cast("float | None", p["makespan_s_seq"].std()) or 0.0),
+                  float(cast("float | None", p["makespan_s_par"].std()) or 0.0))
             right = mp <= ms
             ax.text(0.95 if right else 0.05, 0.95, f"median {100.0 * (mp - ms) / ms:+.1f} %\n"
                     f"seed SD {sd[0]:.2f} / {sd[1]:.2f} s", transform=ax.transAxes,
@@ -143,7 +148,8 @@ def failure_figure(df: pl.DataFrame):
         bottom += counts
     ax.set_xticks(range(len(groups)), [f"{sc}\n{sch}" for sc, sch in groups], fontsize=8)
     ax.set_ylabel("failed cases")
-    ax.yaxis.get_major_locator().set_params(integer=True)
+    # the bar chart's default locator is an AutoLocator, a MaxNLocator (the stub types the base Locator)
+    cast(MaxNLocator, ax.yaxis.get_major_locator()).set_params(integer=True)
     ax.set_title(f"First failed gate ({cases.height} of {n_cases} scene-schedule-seed cases failed)")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
@@ -208,7 +214,7 @@ def layout_figure(scene: str):
     fig, axes = plt.subplots(2 if wide else 1, 1 if wide else 2, figsize=(9.0, 7.6) if wide else (10.0, 5.4),
                              squeeze=False)
     axes = axes.ravel()
-    handles: dict[str, object] = {}
+    handles: dict[str, Artist] = {}
     for ax, sch in zip(axes, SCHEDULE_ORDER):
         for ob in geo["obstacles"]:
             _box(ax, ob, WALL_COLOR if ob.get("kind") == "wall" else FURNITURE_COLOR, 1)
@@ -345,7 +351,7 @@ def timeline_figure(records: list[dict], prov: str):
     for m in PHASE_ORDER:
         if m in seen:
             by_color.setdefault(PHASE_COLORS[m], []).append(m.lower())
-    handles = [Patch(color=c, label=" / ".join(ms)) for c, ms in by_color.items()]
+    handles: list[Artist] = [Patch(color=c, label=" / ".join(ms)) for c, ms in by_color.items()]
     handles.append(Line2D([], [], color="k", lw=0.8, label="10-90 % of phase end"))
     fig.suptitle(f"Mission timelines, seed medians ({prov})", fontsize=12)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
@@ -407,7 +413,7 @@ def hold_traces(records: list[dict], out_dir: Path, episodes: list[str] | None =
     for eid in episodes or []:
         r = by_id.get(eid)
         a = _trace_arrays(r) if r is not None else None
-        if a is None:
+        if r is None or a is None:
             warnings.warn(f"hold trace of {eid!r} skipped: {'no such episode' if r is None else 'no hold_trace'}",
                           FigureWarning, stacklevel=2)
             continue

@@ -21,6 +21,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import polars as pl
 
@@ -41,7 +42,7 @@ LIFT_FLOATS = (
 
 # (flat column, dtype, nullable). The path into the record is the column name split on "."
 # (segment names keep their own dot); derived columns are documented inline.
-_V1: list[tuple[str, pl.DataType, bool]] = [
+_V1: list[tuple[str, pl.DataType | type[pl.DataType], bool]] = [
     ("schema_version", pl.Int64, False),
     ("episode_id", pl.Utf8, False),
     ("scene", pl.Utf8, False),
@@ -83,9 +84,9 @@ _V1: list[tuple[str, pl.DataType, bool]] = [
 ]
 
 #: flat column layout per record ``schema_version``
-FLAT_SCHEMAS: dict[int, list[tuple[str, pl.DataType, bool]]] = {1: _V1}
+FLAT_SCHEMAS: dict[int, list[tuple[str, pl.DataType | type[pl.DataType], bool]]] = {1: _V1}
 #: columns added by the loader in front of every schema
-LOCATION_COLUMNS: list[tuple[str, pl.DataType]] = [
+LOCATION_COLUMNS: list[tuple[str, pl.DataType | type[pl.DataType]]] = [
     ("run", pl.Utf8), ("source", pl.Utf8), ("line", pl.Int64),
 ]
 
@@ -113,7 +114,7 @@ def frame_schema(schema_version: int) -> pl.Schema:
     return pl.Schema(LOCATION_COLUMNS + [(c, t) for c, t, _ in FLAT_SCHEMAS[schema_version]])
 
 
-def _type_ok(value, dtype: pl.DataType) -> bool:
+def _type_ok(value, dtype: pl.DataType | type[pl.DataType]) -> bool:
     if dtype == pl.Boolean:
         return isinstance(value, bool)
     if dtype == pl.Int64:
@@ -173,6 +174,7 @@ def _extract_v1(rec: dict, where: str) -> dict:
 
     out: dict = {}
     llm = rec["llm"]
+    value: Any  # a JSON value, checked against dtype below
     for col, dtype, nullable in _V1:
         if col == "plan.validation.error_rules":
             errs = _get(rec, ("plan", "validation", "errors"))

@@ -118,13 +118,14 @@ def paired_bootstrap(a, b, *, n_resamples: int = BOOTSTRAP_RESAMPLES, confidence
     _z(confidence)  # validates the level
     d = a - b
     n = d.size
+    used_seed: int | None = seed  # None when explicit indices replace the seeded draw
     if indices is not None:
         indices = np.asarray(indices)
         if indices.ndim != 2 or indices.shape[1] != n or (n and (indices.min() < 0 or indices.max() >= n)):
             raise ValueError(f"indices must be (n_resamples, {n}) integers in [0, {n}), found shape {indices.shape}")
-        n_resamples, seed = indices.shape[0], None
+        n_resamples, used_seed = indices.shape[0], None
     if n == 0:
-        return BootstrapResult(0, math.nan, math.nan, math.nan, n_resamples, confidence, seed,
+        return BootstrapResult(0, math.nan, math.nan, math.nan, n_resamples, confidence, used_seed,
                                np.empty(0) if return_distribution else None)
     if indices is None:
         indices = bootstrap_indices(n, n_resamples, seed)
@@ -133,7 +134,7 @@ def paired_bootstrap(a, b, *, n_resamples: int = BOOTSTRAP_RESAMPLES, confidence
     lo, hi = percentile_linear(means, alpha), percentile_linear(means, 1.0 - alpha)
     if np.all(d == d[0]):
         lo = hi = float(d[0])  # a constant sample has a point distribution; no rounding spread
-    return BootstrapResult(n, float(d.mean()), lo, hi, n_resamples, confidence, seed,
+    return BootstrapResult(n, float(d.mean()), lo, hi, n_resamples, confidence, used_seed,
                            means if return_distribution else None)
 
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import polars as pl
@@ -248,8 +249,9 @@ def table2(df: pl.DataFrame, provenance: str, *, seed: int = DEFAULT_SEED,
             "seq_makespan_s": mseq, "par_makespan_s": mpar,
             "ratio": mseq / mpar if tseq.size else math.nan,
             "saving": 1.0 - mpar / mseq if tseq.size else math.nan,
-            "seq_distance_m": float(p["distance_m_seq"].mean()) if p.height else math.nan,
-            "par_distance_m": float(p["distance_m_par"].mean()) if p.height else math.nan,
+            # Float64 columns: polars types Series.mean() for every dtype, it returns a float here
+            "seq_distance_m": float(cast(float, p["distance_m_seq"].mean())) if p.height else math.nan,
+            "par_distance_m": float(cast(float, p["distance_m_par"].mean())) if p.height else math.nan,
             **_reduction(tseq, tpar, seed, n_resamples, n_draws),
         })
     frame = pl.DataFrame(rows)
@@ -395,9 +397,9 @@ def trajectory(df: pl.DataFrame) -> Table:
             for sch, suf in (("sequential", "seq"), ("parallel", "par")):
                 r = {"provenance": prov, "scene": scene, "schedule": sch, "pairs": p.height}
                 for part, _ in PARTS:
-                    v = p.get_column(f"{part}_{suf}").mean() if p.height else None
+                    v = cast("float | None", p.get_column(f"{part}_{suf}").mean()) if p.height else None
                     r[part] = math.nan if v is None else float(v)
-                v = p.get_column(f"distance_m_{suf}").mean() if p.height else None
+                v = cast("float | None", p.get_column(f"distance_m_{suf}").mean()) if p.height else None
                 r["total_m"] = math.nan if v is None else float(v)
                 rows.append(r)
     frame = pl.DataFrame(rows, schema={"provenance": pl.Utf8, "scene": pl.Utf8, "schedule": pl.Utf8,
@@ -484,8 +486,8 @@ def seed_spread(df: pl.DataFrame) -> Table:
             src = g.filter(pl.col("success")) if col == "makespan_s" else g
             v = src.get_column(col).drop_nulls().cast(pl.Float64) * k
             r[f"{col}_n"] = v.len()
-            r[f"{col}_mean"] = float(v.mean()) if v.len() else math.nan
-            r[f"{col}_sd"] = float(v.std()) if v.len() > 1 else math.nan
+            r[f"{col}_mean"] = float(cast(float, v.mean())) if v.len() else math.nan  # v is Float64
+            r[f"{col}_sd"] = float(cast(float, v.std())) if v.len() > 1 else math.nan
         rows.append(r)
     frame = pl.DataFrame(rows)
     disp = [{"Provenance": r["provenance"], "Scene": r["scene"], "Schedule": r["schedule"],

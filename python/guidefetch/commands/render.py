@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 
 def add_parser(sub) -> None:
@@ -43,7 +44,8 @@ def run(args) -> int:
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimwrite(out, frames, fps=args.fps, **({"macro_block_size": 1} if out.suffix == ".mp4" else {}))
+    writer_kw: dict[str, Any] = {"macro_block_size": 1} if out.suffix == ".mp4" else {}  # the plugin's options
+    imageio.mimwrite(out, frames, fps=args.fps, **writer_kw)
     # stopped early by --max-seconds: no verdict to compare
     same = None if verdict[0] is None else verdict == (rec["success"], rec["first_failed_gate"])
     print(json.dumps({"out": str(out), "frames": len(frames), "rerun_success": verdict[0],
@@ -77,6 +79,7 @@ def render_episode(rec: dict, args):
             cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             cam.distance, cam.elevation, cam.azimuth = 3.5, -60.0, 135.0
             every = max(1, int(round(args.speed / args.fps / (be.dt_s * be.nsub))))
+        assert m is not None and d is not None and cam is not None  # set with the renderer, above
         k += 1
         if k % every == 0:
             frame_data(be, d, simulated)

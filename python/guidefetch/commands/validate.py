@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from guidefetch import SCENES, SCHEDULES, _core
 
@@ -31,6 +32,7 @@ def _read(path: str) -> bytes:
 
 
 def run(args: argparse.Namespace) -> int:
+    result: dict[str, Any]  # the core's JSON verdict, or the same shape for an unreadable file
     try:
         data = _read(args.file)
     except OSError as e:
@@ -48,6 +50,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"  note: {n}")
     else:
         print(f"rejected ({args.scene}, {args.schedule}): {len(result['errors'])} error(s)")
-        for e in result["errors"]:
-            print(f"  [{e['rule']}] {e['message']}")
+        for err in result["errors"]:
+            print(f"  [{err['rule']}] {err['message']}")
     return 0 if result["accepted"] else 1

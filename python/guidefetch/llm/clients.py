@@ -88,6 +88,8 @@ class _FormatRejected(Exception):
 def _post_json(url: str, body: bytes, timeout_s: float) -> str:
     """POST once; return the body of a 2xx answer, raise _HTTPStatus otherwise. Always closes."""
     parts = urlsplit(url)
+    if parts.hostname is None:  # HTTPChatClient checked its endpoint; a URL built from it has a host
+        raise ConfigError(f"llm endpoint: expected http(s)://host[:port][/path], found {url!r}")
     cls = http.client.HTTPSConnection if parts.scheme == "https" else http.client.HTTPConnection
     path = parts.path or "/"
     if parts.query:

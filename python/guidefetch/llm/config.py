@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from guidefetch.errors import ConfigError
@@ -97,7 +98,7 @@ class ClientConfig:
 
     @classmethod
     def resolve(cls, endpoint: str | None = None, model: str | None = None, api: str | None = None,
-                env: dict | None = None, **overrides) -> "ClientConfig":
+                env: Mapping[str, str] | None = None, **overrides) -> "ClientConfig":
         """Flags win over the environment; no endpoint anywhere means the embedded model.
 
         ``overrides`` with value None are ignored so CLI flags can be passed straight through.

@@ -175,7 +175,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
                      {"role": "user", "content": reask_message(v["errors"])}]
 
     accepted = verdict is not None
-    normalized = verdict["plan"] if accepted else None
+    normalized = verdict["plan"] if verdict is not None else None
     compiled = None
     agreement = False
     if accepted:
@@ -192,9 +192,9 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
         scene=scene, seed=seed, schedule=schedule, accepted=accepted,
         raw=last_raw, normalized=normalized,
         validation={"accepted": accepted, "errors": [] if accepted else list(last_errors)},
-        levels=verdict.get("levels") if accepted else None,
+        levels=verdict.get("levels") if verdict is not None else None,
         agreement_with_scripted=agreement, llm=llm, plan_s=time.monotonic() - started,
-        notes=list(verdict.get("notes", [])) if accepted else [], compiled=compiled,
+        notes=list(verdict.get("notes", [])) if verdict is not None else [], compiled=compiled,
     )
 
 

@@ -112,7 +112,7 @@ def save_scene_png(scene: str, out_path: str, width_px: int = 1600) -> str:
     img = render_top_down(scene, width_px)
     h, w = img.shape[:2]
     fig = plt.figure(figsize=(w / 100, h / 100 + 1.6), dpi=100)
-    ax = fig.add_axes([0, 0, 1, h / (h + 160)])
+    ax = fig.add_axes((0, 0, 1, h / (h + 160)))
     ax.imshow(img)
     ax.axis("off")
     handles = [Line2D([0], [0], color=ROUTE_RGBA[n][:3], lw=5,

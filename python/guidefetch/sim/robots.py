@@ -187,7 +187,7 @@ def _arm(p: str) -> str:
               f'condim="{C.GRIP_CONDIM}" friction="{_f(*C.CONTACT_FRICTION)}"')
     links = ["link01", "link02", "link03", "link04", "link05", "link06"]
     # visual cylinders (Unitree's collision cylinders, UR robot.xacro): (fromto in the link frame, radius)
-    shapes = {
+    shapes: dict[str, list[tuple[tuple[float, float, float], tuple[float, float, float], float]]] = {
         "link01": [((0, 0, 0), (0, 0, 0.045), 0.0325)],
         "link02": [((0, -0.051, 0), (0, 0.051, 0), 0.0325), ((-0.045, 0, 0), (-0.28, 0, 0), 0.0225)],
         "link03": [((0.07, 0, 0.055), (0.186, 0, 0.055), 0.02), ((0.2205, -0.0295, 0.055), (0.2205, 0.0295, 0.055), 0.0325)],

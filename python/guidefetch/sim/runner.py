@@ -190,7 +190,8 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
 
     llm = ClientConfig.resolve(**(llm_config or {})).plan_source()
     with contextlib.ExitStack() as stack:
-        items, summaries = [], []
+        items: list[_Item] = []
+        summaries: list[dict] = []  # one per group; timings are added below (floats)
         for g in groups:
             out = Path(g.out_dir)
             store = RecordStore(out)

@@ -23,6 +23,8 @@ the order changes nothing but the batching.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from guidefetch.sim import controllers as K
@@ -135,8 +137,8 @@ def compare_records(event: dict[str, dict], full: dict[str, dict], dt_s: float) 
     segments within ``LENGTH_TOL_M``. Returns ``{"episodes", "mismatched": [{id, problems}],
     "max_abs": {measurement: largest |event - full|}}``."""
     common = sorted(set(event) & set(full))
-    out = {"episodes": len(common), "only_event": sorted(set(event) - set(full)),
-           "only_full": sorted(set(full) - set(event)), "mismatched": [], "max_abs": {}}
+    out: dict[str, Any] = {"episodes": len(common), "only_event": sorted(set(event) - set(full)),
+                           "only_full": sorted(set(full) - set(event)), "mismatched": [], "max_abs": {}}
 
     def spread(key, a, b, tol, probs):
         if a is None or b is None:

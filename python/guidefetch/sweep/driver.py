@@ -32,6 +32,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from guidefetch.errors import ConfigError
 from guidefetch.runs import code_version, write_json_atomic
@@ -76,9 +77,10 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, use_ray: bool = False, ray_a
     n_planned = sum(len(k) for k in planned.values())
     _log(progress, f"{cfg.name}: {len(cfg.variants)} variants x {len(cfg.episodes)} episodes = {n_planned}; "
                    f"{already} already recorded, {harvested} recovered from staging, {len(todo)} to run")
-    summary = {"sweep": cfg.name, "variants": len(cfg.variants), "episodes_per_variant": len(cfg.episodes),
-               "planned": n_planned, "already_recorded": already, "harvested": harvested, "to_run": len(todo),
-               "mode": "ray" if use_ray else "local", "backend": cfg.backend, "failures": []}
+    summary: dict[str, Any] = {
+        "sweep": cfg.name, "variants": len(cfg.variants), "episodes_per_variant": len(cfg.episodes),
+        "planned": n_planned, "already_recorded": already, "harvested": harvested, "to_run": len(todo),
+        "mode": "ray" if use_ray else "local", "backend": cfg.backend, "failures": []}
     t0 = time.perf_counter()
     if todo:
         if use_ray:
@@ -122,7 +124,8 @@ def _run_local(cfg: SweepConfig, todo, merged: MergedRecords, progress: bool) ->
             merged.done[v.id] = merged.stores[v.id].done_keys()
 
 
-def _shard_task(shard: Shard, variants: dict, staging_root: str, backend: str, gait: str, threads: int) -> dict:
+def _shard_task(shard: Shard, variants: dict, staging_root: str, backend: str, gait: str,
+                threads: int | None) -> dict:
     """The Ray task body (module level, so workers import it by name)."""
     return run_shard(shard, variants, staging_root, backend=backend, gait=gait, threads=threads, progress=False)
 

@@ -98,9 +98,9 @@ class GaitEnv(VecEnv):
         qpos0[self.leg_qadr.cpu().numpy()] = stand_q(robot)
         if robot == "fetcher":
             stow = getattr(C, "ARM_STOW_Q_RAD", (0.0,) * 6)
-            for i, n in enumerate(C.ARM_JOINT_NAMES):
-                ctrl0[aid(f"fetcher_{n}")] = stow[i]
-                qpos0[mjm.jnt_qposadr[jid(f"fetcher_{n}")]] = stow[i]
+            for i, jn in enumerate(C.ARM_JOINT_NAMES):
+                ctrl0[aid(f"fetcher_{jn}")] = stow[i]
+                qpos0[mjm.jnt_qposadr[jid(f"fetcher_{jn}")]] = stow[i]
             from guidefetch.sim.robots import jaw_open_rad
 
             ctrl0[aid("fetcher_gripper")] = jaw_open_rad()
@@ -122,7 +122,7 @@ class GaitEnv(VecEnv):
         if missing:
             raise ValueError(f"{cfg['task']}: reward terms {missing} have no _reward_<name> in GaitEnv")
         self.reward_fns = {k: getattr(self, f"_reward_{k}") for k in self.reward_names if k != "termination"}
-        self.kernels = {}
+        self.kernels: dict[str, torch.Tensor] = {}
         self.terminated = torch.zeros(n, dtype=torch.bool, device=dev)
         self._reset_envs(torch.arange(n, device=dev))
         self._compute_state()

@@ -48,6 +48,7 @@ def export_policy(actor, task: str, meta: dict, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     store = {k: (v.astype(np.float32) if v.dtype.kind == "f" and v.ndim > 0 else v) for k, v in arrs.items()}
+    # numpy's stub has a bool keyword allow_pickle and mypy matches **store against it (no key is named so)
     np.savez_compressed(path, format=np.array(FORMAT), task=np.array(task),
-                        meta_json=np.array(json.dumps(meta, sort_keys=True)), **store)
+                        meta_json=np.array(json.dumps(meta, sort_keys=True)), **store)  # type: ignore[arg-type]
     return path

@@ -18,6 +18,7 @@ one captured CUDA graph. On CPU (CI smoke, debugging) the backend keeps one ``Mj
 from __future__ import annotations
 
 import copy
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -154,7 +155,8 @@ class WarpPhysics:
                 except Exception as e:  # noqa: BLE001  (eager launches are slower but equivalent)
                     print(f"warning: CUDA graph capture failed ({type(e).__name__}: {e}); stepping eagerly",
                           flush=True)
-        self._ray_bufs = None
+        # rays() buffers: pnt, vec, dist, gid, nrm, excl (warp arrays), then torch views of pnt, vec, dist
+        self._ray_bufs: tuple[Any, ...] | None = None
 
     def _scoped_stream(self):
         import contextlib
