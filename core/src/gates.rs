@@ -90,15 +90,126 @@ pub fn tilt_deg_batch(qw: &[f64], qx: &[f64], qy: &[f64], qz: &[f64], out: &mut 
     }
 }
 
-/// Hold-window check ids in their fixed precedence order (the first failed one is the episode's
+/// Every gate id an episode can fail with (`first_failed_gate`, `failed_checks` of results and run
+/// records). The one list of the vocabulary: the executor records only these, and the bindings
+/// export [`Gate::ALL`]'s ids to Python as `_core.GATES`. Ids are stable; records refer to them.
+///
+/// ```
+/// use guidefetch_core::gates::Gate;
+/// assert_eq!(Gate::HoldTilt.id(), "hold.tilt");
+/// assert_eq!(Gate::from_id("lift.peak_rise"), Some(Gate::LiftPeakRise));
+/// assert!(Gate::ALL.iter().all(|g| Gate::from_id(g.id()) == Some(*g)));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Gate {
+    /// `navigate.timeout`: the guider did not arrive within `arrival_radius_m` of the final
+    /// waypoint within `navigate_timeout_s` of the action start (paper §4.3 arrival predicate).
+    NavigateTimeout,
+    /// `move.timeout`: a fetcher move did not arrive within `move_timeout_s` (arrival within
+    /// `arrival_radius_m`; to the pickup station also route progress complete).
+    MoveTimeout,
+    /// `grasp.bilateral_contact`: no frame of the CLOSE window (`close_timeout_s`) had contact on
+    /// both gripper pads (paper §4.3 contact gate).
+    GraspBilateralContact,
+    /// `grasp.timeout`: a grasp ran past its action timeout. Not reachable with the current
+    /// config: a grasp is bounded by its own phase windows (`stage_s`, `approach_s`,
+    /// `close_timeout_s`, `lift_s`, `hold_s`), so its action timeout is infinite.
+    GraspTimeout,
+    /// `lift.peak_rise`: the peak object rise over the LIFT phase (`lift_s`), from the object z at
+    /// grasp start, stayed below `lift_min_m` (paper §4.3 lift gate).
+    LiftPeakRise,
+    /// `hold.retained_rise`: object rise at the final hold frame below `retained_rise_min_m`
+    /// (paper §4.4 retention window, `hold_s`).
+    HoldRetainedRise,
+    /// `hold.contact_fraction`: fraction of hold frames with bilateral contact below
+    /// `hold_contact_fraction_min`.
+    HoldContactFraction,
+    /// `hold.final_contact`: no bilateral contact at the final hold frame.
+    HoldFinalContact,
+    /// `hold.separation`: minimum object–support separation over the hold window below
+    /// `separation_min_m` (the object rests on the support instead of the gripper).
+    HoldSeparation,
+    /// `hold.tilt`: maximum object tilt from world z over the hold window above `tilt_max_deg`.
+    HoldTilt,
+    /// `hold.grasp_reference`: maximum distance from the registered grasp reference to the
+    /// end-effector origin over the hold window above `grasp_ref_distance_max_m`.
+    HoldGraspReference,
+    /// `carry.timeout`: the carry did not deliver (arrival at the final waypoint with the object
+    /// synchronized and within `grasp_ref_distance_max_m`) within `carry_timeout_s`.
+    CarryTimeout,
+    /// `episode.timeout`: the whole episode passed `episode_timeout_s` (from the end of
+    /// stabilization) before every action succeeded.
+    EpisodeTimeout,
+    /// `plan.invalid`: no valid plan (paper §4.1 validator or the executor's `execute.*` rules);
+    /// the world is never simulated and still counts in every denominator.
+    PlanInvalid,
+    /// `snapshot.non_finite`: a NaN or infinity in a snapshot row; the world ends at that substep,
+    /// its running actions fail, and no non-finite value enters a measurement.
+    SnapshotNonFinite,
+}
+
+impl Gate {
+    /// Every gate, in mission order (the order of `_core.GATES`).
+    pub const ALL: [Gate; 15] = [
+        Gate::NavigateTimeout,
+        Gate::MoveTimeout,
+        Gate::GraspBilateralContact,
+        Gate::GraspTimeout,
+        Gate::LiftPeakRise,
+        Gate::HoldRetainedRise,
+        Gate::HoldContactFraction,
+        Gate::HoldFinalContact,
+        Gate::HoldSeparation,
+        Gate::HoldTilt,
+        Gate::HoldGraspReference,
+        Gate::CarryTimeout,
+        Gate::EpisodeTimeout,
+        Gate::PlanInvalid,
+        Gate::SnapshotNonFinite,
+    ];
+
+    /// The stable id written into results and run records.
+    pub const fn id(self) -> &'static str {
+        match self {
+            Gate::NavigateTimeout => "navigate.timeout",
+            Gate::MoveTimeout => "move.timeout",
+            Gate::GraspBilateralContact => "grasp.bilateral_contact",
+            Gate::GraspTimeout => "grasp.timeout",
+            Gate::LiftPeakRise => "lift.peak_rise",
+            Gate::HoldRetainedRise => "hold.retained_rise",
+            Gate::HoldContactFraction => "hold.contact_fraction",
+            Gate::HoldFinalContact => "hold.final_contact",
+            Gate::HoldSeparation => "hold.separation",
+            Gate::HoldTilt => "hold.tilt",
+            Gate::HoldGraspReference => "hold.grasp_reference",
+            Gate::CarryTimeout => "carry.timeout",
+            Gate::EpisodeTimeout => "episode.timeout",
+            Gate::PlanInvalid => "plan.invalid",
+            Gate::SnapshotNonFinite => "snapshot.non_finite",
+        }
+    }
+
+    /// The gate with this id, if any.
+    pub fn from_id(id: &str) -> Option<Gate> {
+        Gate::ALL.into_iter().find(|g| g.id() == id)
+    }
+}
+
+impl std::fmt::Display for Gate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.id())
+    }
+}
+
+/// Hold-window checks in their fixed precedence order (the first failed one is the episode's
 /// first failed gate).
-pub const HOLD_CHECKS: [&str; 6] = [
-    "hold.retained_rise",
-    "hold.contact_fraction",
-    "hold.final_contact",
-    "hold.separation",
-    "hold.tilt",
-    "hold.grasp_reference",
+pub const HOLD_CHECKS: [Gate; 6] = [
+    Gate::HoldRetainedRise,
+    Gate::HoldContactFraction,
+    Gate::HoldFinalContact,
+    Gate::HoldSeparation,
+    Gate::HoldTilt,
+    Gate::HoldGraspReference,
 ];
 
 /// Running measurements over the hold window (one `push` per physics frame under HOLD).
@@ -182,11 +293,11 @@ impl HoldVerdict {
     pub fn passed(self) -> bool {
         self.0 == 0
     }
-    /// Failed check ids in precedence order.
-    pub fn failed(self) -> impl Iterator<Item = &'static str> {
-        HOLD_CHECKS.iter().enumerate().filter(move |(i, _)| self.0 & (1 << i) != 0).map(|(_, s)| *s)
+    /// Failed checks in precedence order.
+    pub fn failed(self) -> impl Iterator<Item = Gate> {
+        HOLD_CHECKS.into_iter().enumerate().filter(move |(i, _)| self.0 & (1 << i) != 0).map(|(_, g)| g)
     }
-    pub fn first_failed(self) -> Option<&'static str> {
+    pub fn first_failed(self) -> Option<Gate> {
         self.failed().next()
     }
 }
@@ -300,21 +411,21 @@ mod tests {
         let first = |h: HoldWindow| h.verdict(&c).first_failed();
         // retained rise 20 mm
         assert_eq!(first(window(200, 200, true, 0.0201, sep, tilt, gref)), None);
-        assert_eq!(first(window(200, 200, true, 0.0199, sep, tilt, gref)), Some("hold.retained_rise"));
+        assert_eq!(first(window(200, 200, true, 0.0199, sep, tilt, gref)), Some(Gate::HoldRetainedRise));
         // contact fraction 0.80 (160/200) passes, 0.795 (159/200) fails
         assert_eq!(first(window(200, 160, true, rise, sep, tilt, gref)), None);
-        assert_eq!(first(window(200, 159, true, rise, sep, tilt, gref)), Some("hold.contact_fraction"));
+        assert_eq!(first(window(200, 159, true, rise, sep, tilt, gref)), Some(Gate::HoldContactFraction));
         // final frame contact
-        assert_eq!(first(window(200, 199, false, rise, sep, tilt, gref)), Some("hold.final_contact"));
+        assert_eq!(first(window(200, 199, false, rise, sep, tilt, gref)), Some(Gate::HoldFinalContact));
         // separation 5 mm
         assert_eq!(first(window(200, 200, true, rise, 0.0051, tilt, gref)), None);
-        assert_eq!(first(window(200, 200, true, rise, 0.0049, tilt, gref)), Some("hold.separation"));
+        assert_eq!(first(window(200, 200, true, rise, 0.0049, tilt, gref)), Some(Gate::HoldSeparation));
         // tilt 17 deg
         assert_eq!(first(window(200, 200, true, rise, sep, 16.9, gref)), None);
-        assert_eq!(first(window(200, 200, true, rise, sep, 17.1, gref)), Some("hold.tilt"));
+        assert_eq!(first(window(200, 200, true, rise, sep, 17.1, gref)), Some(Gate::HoldTilt));
         // grasp reference 0.25 m
         assert_eq!(first(window(200, 200, true, rise, sep, tilt, 0.249)), None);
-        assert_eq!(first(window(200, 200, true, rise, sep, tilt, 0.251)), Some("hold.grasp_reference"));
+        assert_eq!(first(window(200, 200, true, rise, sep, tilt, 0.251)), Some(Gate::HoldGraspReference));
     }
 
     #[test]
@@ -328,7 +439,7 @@ mod tests {
         assert_eq!(h.min_separation_m, 0.001);
         assert_eq!(h.max_tilt_deg, 20.0);
         let failed: Vec<_> = h.verdict(&c).failed().collect();
-        assert_eq!(failed, vec!["hold.separation", "hold.tilt"]);
+        assert_eq!(failed, vec![Gate::HoldSeparation, Gate::HoldTilt]);
     }
 
     #[test]
@@ -339,12 +450,45 @@ mod tests {
     }
 
     #[test]
+    fn gate_ids_are_the_record_vocabulary() {
+        // the ids records carry; changing one breaks every record reader
+        let ids: Vec<&str> = Gate::ALL.iter().map(|g| g.id()).collect();
+        assert_eq!(
+            ids,
+            [
+                "navigate.timeout",
+                "move.timeout",
+                "grasp.bilateral_contact",
+                "grasp.timeout",
+                "lift.peak_rise",
+                "hold.retained_rise",
+                "hold.contact_fraction",
+                "hold.final_contact",
+                "hold.separation",
+                "hold.tilt",
+                "hold.grasp_reference",
+                "carry.timeout",
+                "episode.timeout",
+                "plan.invalid",
+                "snapshot.non_finite",
+            ]
+        );
+        for (i, g) in Gate::ALL.iter().enumerate() {
+            assert_eq!(Gate::from_id(g.id()), Some(*g));
+            assert!(!Gate::ALL[..i].contains(g), "{g} listed twice");
+            assert_eq!(g.to_string(), g.id());
+        }
+        assert!(HOLD_CHECKS.iter().all(|g| Gate::ALL.contains(g) && g.id().starts_with("hold.")));
+        assert_eq!(Gate::from_id("hold"), None);
+    }
+
+    #[test]
     fn nan_measurements_fail() {
         let mut h = HoldWindow::default();
         for _ in 0..10 {
             h.push(true, 0.06, f64::NAN, 1.0, 0.1);
         }
-        assert_eq!(h.verdict(&cfg()).first_failed(), Some("hold.separation"));
+        assert_eq!(h.verdict(&cfg()).first_failed(), Some(Gate::HoldSeparation));
         assert!(!HoldWindow::default().verdict(&cfg()).passed());
     }
 }

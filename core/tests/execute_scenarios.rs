@@ -7,6 +7,7 @@
 //! outcomes come from the synthetic physics, never from the test.
 use guidefetch_core::config::GateConfig;
 use guidefetch_core::execute::{field, ActionState, Commands, Executor, Mode, WorldResult, WorldSpec, NFIELD, NROUTE};
+use guidefetch_core::gates::Gate;
 
 const DT: f64 = 0.005;
 const NSUB: usize = 4;
@@ -325,6 +326,22 @@ fn scenarios_outcomes_and_gates() {
         assert!(!r.active, "{name}");
     }
     assert_eq!(get("tilt_and_gref").failed_checks, vec!["hold.tilt", "hold.grasp_reference"]);
+    // every recorded gate id is in the vocabulary; the ones these scenarios never reach are
+    // covered by the unit tests of `execute` (or unreachable: grasp.timeout)
+    let mut reached = Vec::new();
+    for r in &res {
+        for id in r.first_failed_gate.iter().chain(&r.failed_checks) {
+            let g = Gate::from_id(id).unwrap_or_else(|| panic!("{id} is not a Gate"));
+            if !reached.contains(&g) {
+                reached.push(g);
+            }
+        }
+    }
+    let unreached: Vec<Gate> = Gate::ALL.into_iter().filter(|g| !reached.contains(g)).collect();
+    assert_eq!(
+        unreached,
+        [Gate::GraspTimeout, Gate::CarryTimeout, Gate::EpisodeTimeout, Gate::PlanInvalid, Gate::SnapshotNonFinite]
+    );
     assert_eq!(get("contact_0_800").lift.as_ref().and_then(|l| l.contact_fraction), Some(0.80));
     assert_eq!(get("contact_0_795").lift.as_ref().and_then(|l| l.contact_fraction), Some(0.795));
     let tilt = get("tilt_16_9").lift.as_ref().and_then(|l| l.max_tilt_deg).expect("tilt");
