@@ -148,7 +148,7 @@ pub fn gate_config_json() -> String {
 }
 
 #[cfg(test)]
-#[allow(clippy::unwrap_used)]
+#[allow(clippy::unwrap_used)] // tests: a failed unwrap is the failure report
 mod tests {
     use super::*;
 

@@ -312,7 +312,7 @@ pub fn registry_json(scene: &str) -> Result<String> {
 }
 
 #[cfg(test)]
-#[allow(clippy::unwrap_used)]
+#[allow(clippy::unwrap_used)] // tests: a failed unwrap is the failure report
 mod tests {
     use super::*;
 

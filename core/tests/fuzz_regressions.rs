@@ -1,6 +1,7 @@
 //! Replays the fuzz regression inputs (`core/tests/fuzz_regressions/*`, crashes found by fuzzing)
 //! and the fuzz seeds through the fuzz target's invariants (`validate::fuzz_check_one`); an input
 //! that panics again fails with its file name.
+// Tests: a failed unwrap is the failure report.
 #![allow(clippy::unwrap_used)]
 use std::fs;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -12,7 +13,7 @@ fn inputs(dir: &Path) -> Vec<PathBuf> {
     let mut out: Vec<PathBuf> = fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file() && p.extension().is_none_or(|x| x != "md"))
+        .filter(|p| p.is_file() && p.extension().map_or(true, |x| x != "md"))
         .collect();
     out.sort();
     out

@@ -1,4 +1,5 @@
 //! Compiler: stable ids, nominal levels, same-branch edges only, N robots.
+// Tests: a failed unwrap is the failure report.
 #![allow(clippy::unwrap_used)]
 use guidefetch_core::compile::{compile, compile_plan_json, CompiledPlan};
 use guidefetch_core::plan::{scripted_plan, Action, Plan, Schedule};

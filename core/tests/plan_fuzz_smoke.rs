@@ -2,6 +2,7 @@
 //! `validate::fuzz_check_one`, shared with the cargo-fuzz target in `core/fuzz`). A seeded
 //! xorshift mutates the fuzz seeds; the default run is short, `GUIDEFETCH_FUZZ_SECS=600 cargo
 //! test --release --test plan_fuzz_smoke -- --ignored` runs the long version.
+// Tests: a failed unwrap is the failure report.
 #![allow(clippy::unwrap_used)]
 use std::time::{Duration, Instant};
 

@@ -1,4 +1,5 @@
 //! The 32-mutant validator test of paper §5.2.
+// Tests: a failed unwrap is the failure report.
 #![allow(clippy::unwrap_used)]
 use guidefetch_core::mutate::{mutant_specs, mutation_test, Edit, CATEGORIES};
 use guidefetch_core::plan::scripted_plan;

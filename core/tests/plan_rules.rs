@@ -1,5 +1,6 @@
 //! One test per validation rule and per bad-input class: each asserts that its rule id fires
 //! (so it fails if the rule is removed) and that the unedited scripted plan does not fire it.
+// Tests: a failed unwrap is the failure report.
 #![allow(clippy::unwrap_used)]
 use guidefetch_core::plan::{
     extract_object, parse_json_document, parse_plan, parse_plan_bytes, scripted_plan, Plan, Schedule, MAX_DEPTH,

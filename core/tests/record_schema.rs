@@ -1,4 +1,5 @@
 //! Run records: strict schema, canonical JSON, rejection of bad records.
+// Tests: a failed unwrap is the failure report.
 #![allow(clippy::unwrap_used)]
 use guidefetch_core::record::{check_record, parse_record, SCHEMA_VERSION};
 use serde_json::{json, Value};
