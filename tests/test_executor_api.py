@@ -238,3 +238,57 @@ def test_step_with_advance_flags_keeps_each_world_on_its_own_clock():
     assert [json.loads(r) for r in apart.results_json()] == [json.loads(r) for r in together.results_json()]
     with pytest.raises(ShapeError, match="advance: expected 2 flags"):
         apart.step(np.ascontiguousarray(np.concatenate(rows)), np.array([True]))
+
+
+GATES = ("navigate.timeout", "move.timeout", "grasp.bilateral_contact", "grasp.timeout", "lift.peak_rise",
+         "hold.retained_rise", "hold.contact_fraction", "hold.final_contact", "hold.separation", "hold.tilt",
+         "hold.grasp_reference", "carry.timeout", "episode.timeout", "plan.invalid", "snapshot.non_finite")
+
+
+class GateSim(FakeSim):
+    """FakeSim whose world 1 never lifts the object and whose world 2 holds it tilted 30 degrees."""
+
+    def row(self, w: int) -> np.ndarray:
+        r = super().row(w)
+        if w == 1:
+            r[F["object_z"]] = Z0
+        if w == 2:
+            r[F["object_qw"]], r[F["object_qx"]] = np.cos(np.radians(15.0)), np.sin(np.radians(15.0))
+        return r
+
+
+def _run(ex, sim) -> list[dict]:
+    cmd = ex.step(sim.snapshot(None, 1))
+    ticks = 0
+    while not ex.done():
+        cmd = ex.step(sim.snapshot(cmd, NSUB))
+        ticks += 1
+        assert ticks < 5000
+    return [json.loads(s) for s in ex.results_json()]
+
+
+def test_gates_export_is_the_recorded_gate_vocabulary():
+    """_core.GATES (from the Rust Gate enum) is the contract's list, and the gate ids that real
+    results carry are all in it."""
+    assert _core.GATES == GATES
+    assert _core.SKILLS == ("navigate", "move", "grasp", "carry")
+    assert [s["id"] for s in json.loads(_core.registry_json("home"))["skills"]] == list(_core.SKILLS)
+    par = compiled("home", "parallel")
+    results = _run(make_executor([par, par, par, ""], ["parallel"] * 4),
+                   GateSim(4, gripper_works=[False, True, True, True]))
+    fast = json.dumps({"navigate_timeout_s": 0.5, "move_timeout_s": 0.5})
+    results += _run(make_executor([par], ["parallel"], fast), FakeSim(1, [True]))
+    results += _run(make_executor([compiled("home", "sequential")], ["sequential"], '{"episode_timeout_s": 0.1}'),
+                    FakeSim(1, [True]))
+    ex, sim = make_executor([par], ["parallel"]), FakeSim(1, [True])
+    cmd = ex.step(sim.snapshot(None, 1))
+    snap = sim.snapshot(cmd, NSUB)
+    snap[0, 2, F["object_z"]] = np.nan
+    ex.step(snap)
+    results += [json.loads(s) for s in ex.results_json()]
+    first = [r["first_failed_gate"] for r in results]
+    assert first == ["grasp.bilateral_contact", "lift.peak_rise", "hold.tilt", "plan.invalid",
+                     "navigate.timeout", "episode.timeout", "snapshot.non_finite"]
+    assert results[4]["failed_checks"] == ["navigate.timeout", "move.timeout"]
+    recorded = {g for r in results for g in [r["first_failed_gate"], *r["failed_checks"]]}
+    assert recorded <= set(_core.GATES), recorded - set(_core.GATES)

@@ -1,11 +1,13 @@
-//! Executor binding: `Executor`, `gate_config_json`, and the snapshot/route/mode constants.
+//! Executor binding: `Executor`, `gate_config_json`, and the snapshot/route/mode/skill/gate
+//! constants.
 //! Snapshots arrive as zero-copy numpy views; commands leave as fresh numpy arrays.
 use guidefetch_core::config::{self, GateConfig};
-use guidefetch_core::execute::{self, Commands, WorldSpec, MODES, NFIELD, NROBOT, NROUTE, ROUTES, SNAPSHOT_FIELDS};
+use guidefetch_core::execute::{self, Commands, WorldSpec, MODES, NFIELD, NROBOT, NROUTE, ROUTES, SKILLS, SNAPSHOT_FIELDS};
+use guidefetch_core::gates::Gate;
 use guidefetch_core::Error;
 use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
 use crate::errors::{to_py, IntoPyResult};
 
@@ -177,5 +179,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         modes.set_item(*name, code as i32)?;
     }
     m.add("MODES", modes)?;
+    m.add("SKILLS", PyTuple::new(py, SKILLS)?)?;
+    m.add("GATES", PyTuple::new(py, Gate::ALL.map(Gate::id))?)?;
     Ok(())
 }

@@ -16,6 +16,7 @@ mod ik;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
     registry::register(m)?;
     plan::register(m)?;
     validate::register(m)?;

@@ -25,6 +25,16 @@ MODES: dict[str, int]
 """Mode name -> command code: IDLE 0, NAVIGATE 1, MOVE 2, STAGE 3, APPROACH 4, CLOSE 5, LIFT 6,
 HOLD 7, CARRY 8, PARKED 9, DONE 10."""
 
+SKILLS: tuple[str, ...]
+"""The plan schema's skill ids in schema order: navigate, move, grasp, carry."""
+
+GATES: tuple[str, ...]
+"""Every gate id a result or run record can name in first_failed_gate / failed_checks, in mission
+order: navigate.timeout, move.timeout, grasp.bilateral_contact, grasp.timeout (unreachable with
+the current config), lift.peak_rise, hold.retained_rise, hold.contact_fraction,
+hold.final_contact, hold.separation, hold.tilt, hold.grasp_reference, carry.timeout,
+episode.timeout, plan.invalid, snapshot.non_finite (Rust guidefetch_core::gates::Gate)."""
+
 def gate_config_json() -> str:
     """Default gate thresholds, grasp phase durations and timeouts as JSON (units in the names)."""
 

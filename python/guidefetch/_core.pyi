@@ -72,6 +72,16 @@ MODES: dict[str, int]
 """Mode name -> command code: IDLE 0, NAVIGATE 1, MOVE 2, STAGE 3, APPROACH 4, CLOSE 5, LIFT 6,
 HOLD 7, CARRY 8, PARKED 9, DONE 10."""
 
+SKILLS: tuple[str, ...]
+"""The plan schema's skill ids in schema order: navigate, move, grasp, carry."""
+
+GATES: tuple[str, ...]
+"""Every gate id a result or run record can name in first_failed_gate / failed_checks, in mission
+order: navigate.timeout, move.timeout, grasp.bilateral_contact, grasp.timeout (unreachable with
+the current config), lift.peak_rise, hold.retained_rise, hold.contact_fraction,
+hold.final_contact, hold.separation, hold.tilt, hold.grasp_reference, carry.timeout,
+episode.timeout, plan.invalid, snapshot.non_finite (Rust guidefetch_core::gates::Gate)."""
+
 def gate_config_json() -> str:
     """Default gate thresholds, grasp phase durations and timeouts as JSON (units in the names)."""
 
@@ -128,3 +138,42 @@ def ik_dls_step(
 ) -> npt.NDArray[np.float64]:
     """Damped least squares per world: dq = J^T (J J^T + damping^2 I)^-1 err.
     jac (nworld, m, nv), err (nworld, m) float64 with m = 6 or 3; returns dq (nworld, nv)."""
+
+# ===== bindings/stubs/errors.pyi
+# --- exceptions (bindings/src/errors.rs): created when the extension loads, re-exported by
+# guidefetch.errors (their __module__), which is where to import them from.
+
+class GuideFetchError(Exception):
+    """Base class of every error raised by guidefetch."""
+
+    violations: list[dict]
+    """[{"rule": str, "message": str}], the records the CLI prints."""
+
+    def __init__(self, message: str, violations: list[dict] | None = None) -> None: ...
+    @property
+    def rules(self) -> list[str]:
+        """Rule ids of ``violations``, in order."""
+
+class PlanParseError(GuideFetchError, ValueError):
+    """Raw text is not exactly one well-formed plan object (rules ``parse.*``, ``schema.*``)."""
+
+class PlanValidationError(GuideFetchError, ValueError):
+    """The plan parsed but violates registry, capability or schedule rules."""
+
+class RegistryError(GuideFetchError, KeyError):
+    """Unknown scene or malformed registry data (str() is the plain message, not its repr)."""
+
+class ConfigError(GuideFetchError, ValueError):
+    """Invalid configuration value."""
+
+class ShapeError(GuideFetchError, ValueError):
+    """Array shape or dtype mismatch at the batch boundary."""
+
+class RecordError(GuideFetchError):
+    """Run-record (de)serialization or schema-version problem."""
+
+class BackendUnavailable(GuideFetchError, RuntimeError):
+    """A simulation backend (e.g. warp without a GPU) cannot run here."""
+
+class BackendError(GuideFetchError, RuntimeError):
+    """A simulation backend hit a condition that makes its physics wrong (e.g. a buffer overflow)."""

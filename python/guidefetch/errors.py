@@ -1,53 +1,32 @@
 """Python exceptions for every core error kind, all under :class:`GuideFetchError`.
 
-The Rust bindings raise these (``bindings/src/errors.rs``). Each carries ``violations``:
-a list of ``{"rule": ..., "message": ...}`` dicts, the same records the CLI prints.
+The classes are created by the Rust extension when it loads (``bindings/src/errors.rs``) and
+re-exported here, so the exceptions the bindings raise and the ones Python code raises or catches
+are the same objects, and a raise in Rust needs no Python lookup.
+
+Each carries ``violations``: a list of ``{"rule": ..., "message": ...}`` dicts, the same records
+the CLI prints; ``rules`` lists their rule ids. Python code raises them as
+``ConfigError(message)`` or ``GuideFetchError(message, violations=[...])`` and may subclass them.
+
+Bases: ``PlanParseError``, ``PlanValidationError``, ``ConfigError`` and ``ShapeError`` are also
+``ValueError``; ``RegistryError`` is also a ``KeyError`` (its ``str()`` is the plain message);
+``BackendUnavailable`` and ``BackendError`` are also ``RuntimeError``.
 """
 from __future__ import annotations
 
+from guidefetch._core import (
+    BackendError,
+    BackendUnavailable,
+    ConfigError,
+    GuideFetchError,
+    PlanParseError,
+    PlanValidationError,
+    RecordError,
+    RegistryError,
+    ShapeError,
+)
 
-class GuideFetchError(Exception):
-    """Base class of every error raised by guidefetch."""
-
-    def __init__(self, message: str, violations: list[dict] | None = None):
-        super().__init__(message)
-        self.violations: list[dict] = list(violations or [])
-
-    @property
-    def rules(self) -> list[str]:
-        return [v["rule"] for v in self.violations]
-
-
-class PlanParseError(GuideFetchError, ValueError):
-    """Raw text is not exactly one well-formed plan object (rules ``parse.*``, ``schema.*``)."""
-
-
-class PlanValidationError(GuideFetchError, ValueError):
-    """The plan parsed but violates registry, capability or schedule rules."""
-
-
-class RegistryError(GuideFetchError, KeyError):
-    """Unknown scene or malformed registry data."""
-
-    def __str__(self) -> str:  # KeyError would repr() the message
-        return Exception.__str__(self)
-
-
-class ConfigError(GuideFetchError, ValueError):
-    """Invalid configuration value."""
-
-
-class ShapeError(GuideFetchError, ValueError):
-    """Array shape or dtype mismatch at the batch boundary."""
-
-
-class RecordError(GuideFetchError):
-    """Run-record (de)serialization or schema-version problem."""
-
-
-class BackendUnavailable(GuideFetchError, RuntimeError):
-    """A simulation backend (e.g. warp without a GPU) cannot run here."""
-
-
-class BackendError(GuideFetchError, RuntimeError):
-    """A simulation backend hit a condition that makes its physics wrong (e.g. a buffer overflow)."""
+__all__ = [
+    "BackendError", "BackendUnavailable", "ConfigError", "GuideFetchError", "PlanParseError",
+    "PlanValidationError", "RecordError", "RegistryError", "ShapeError",
+]
