@@ -29,7 +29,10 @@ BUILTIN_BASE = {
 
 
 def test_classes_are_the_extensions_and_keep_their_bases():
-    assert set(errors.__all__) == {c.__name__ for c in BUILTIN_BASE} | {"GuideFetchError"}
+    python_side = {"LLMRequestError", "LLMUnavailable"}   # the LLM layer's, subclasses of the same base
+    assert set(errors.__all__) == {c.__name__ for c in BUILTIN_BASE} | {"GuideFetchError"} | python_side
+    assert issubclass(errors.LLMRequestError, GuideFetchError)
+    assert issubclass(errors.LLMUnavailable, GuideFetchError) and issubclass(errors.LLMUnavailable, RuntimeError)
     assert GuideFetchError.__bases__ == (Exception,)
     for cls, base in BUILTIN_BASE.items():
         assert getattr(_core, cls.__name__) is cls

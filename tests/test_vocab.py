@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import json
 import importlib.util
 import re
 from pathlib import Path
@@ -32,6 +33,16 @@ def test_modes_routes_robots_and_fields_are_the_cores():
     assert all(isinstance(m, vocab.Mode) for m in K.MOVING_MODES)
 
 
+def test_gates_and_skills_are_the_cores():
+    assert [g.value for g in vocab.Gate] == list(_core.GATES)
+    assert vocab.Gate.HOLD_TILT == "hold.tilt" and vocab.Gate.PLAN_INVALID == "plan.invalid"
+    assert json.loads(json.dumps({"g": vocab.Gate.HOLD_TILT})) == {"g": "hold.tilt"}   # records stay plain strings
+    assert [s.value for s in vocab.Skill] == list(_core.SKILLS) == list(vocab.SKILLS)
+    registry = json.loads(_core.registry_json("home"))
+    assert [s["id"] for s in registry["skills"]] == list(_core.SKILLS)
+    assert json.loads(_core.gate_config_json())   # the defaults synth_records and the sweeps read
+
+
 def test_the_vocab_stub_is_generated_from_the_core():
     spec = importlib.util.spec_from_file_location("gen_vocab_stub", REPO / "tools" / "gen_vocab_stub.py")
     assert spec and spec.loader
@@ -47,6 +58,8 @@ def test_no_source_types_a_vocabulary_out_again():
         "snapshot fields": r'"guider_x",\s*"guider_y"',
         "modes": r"IDLE,\s*NAVIGATE,\s*MOVE|=\s*range\(11\)",
         "robots": r'\(\s*"guider",\s*"fetcher"\s*\)\s*$',
+        "skills": r'"navigate",\s*"move",\s*"grasp",\s*"carry"',
+        "gates": r'"hold\.retained_rise",\s*"hold\.contact_fraction"|^\s*\w+\s*=\s*"(plan\.invalid|hold\.\w+|\w+\.timeout)"\s*$',
     }
     found = []
     for path in _sources():

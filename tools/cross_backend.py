@@ -15,6 +15,8 @@ import json
 import sys
 from pathlib import Path
 
+from guidefetch.vocab import Gate
+
 LIFT_KEYS = ("peak_rise_m", "retained_rise_m", "contact_fraction", "final_contact", "min_separation_m",
              "max_tilt_deg", "max_grasp_ref_distance_m")
 TERMINAL_KEYS = ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")
@@ -92,7 +94,7 @@ def contact_anomalies(cpu: dict[str, dict], warp: dict[str, dict]) -> list[dict]
         fa = (a.get("lift") or {}).get("contact_fraction")
         fb = (b.get("lift") or {}).get("contact_fraction")
         why = None
-        if (ga == "grasp.bilateral_contact") != (gb == "grasp.bilateral_contact"):
+        if (ga == Gate.GRASP_BILATERAL_CONTACT) != (gb == Gate.GRASP_BILATERAL_CONTACT):
             why = "bilateral contact found on one backend only"
         elif isinstance(fa, (int, float)) and isinstance(fb, (int, float)) and (fa == 0) != (fb == 0):
             why = "zero hold contacts on one backend only"

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from guidefetch import PROVENANCES, SCENES, SCHEDULES, _core
-from guidefetch.vocab import ROUTES
+from guidefetch.vocab import ROUTES, Gate
 
 STATIONS = {  # scene -> (pickup station g_p, final station g_f)
     "home": ("kitchen_counter", "sofa_seat"),
@@ -42,7 +42,7 @@ ROUTES_M = {
 MAKESPAN_S = {"home": (114.0, 69.0), "supermarket": (84.0, 68.0), "hospital": (281.0, 144.0)}
 SUCCESS_P = 0.80
 # first failed gate of a failure, with weights (the paper's 19 / 15 / 3)
-FAIL_GATES = (("hold.grasp_reference", 19), ("hold.tilt", 15), ("hold.final_contact", 3))
+FAIL_GATES = ((Gate.HOLD_GRASP_REFERENCE, 19), (Gate.HOLD_TILT, 15), (Gate.HOLD_FINAL_CONTACT, 3))
 GATES = json.loads(_core.gate_config_json())   # the executor's defaults, the records' config.gates
 SEGMENTS = ROUTES
 
@@ -81,10 +81,10 @@ def _case(rng: np.random.Generator, scene: str, schedule: str) -> dict:
         weights = np.array([w for _, w in FAIL_GATES], dtype=float)
         gate = str(rng.choice(names, p=weights / weights.sum()))
         failed = [gate]
-        if gate == "hold.grasp_reference":
+        if gate == Gate.HOLD_GRASP_REFERENCE:
             ref = GATES["grasp_ref_distance_max_m"]
             lift["max_grasp_ref_distance_m"] = float(rng.uniform(1.04 * ref, 1.6 * ref))
-        elif gate == "hold.tilt":
+        elif gate == Gate.HOLD_TILT:
             lift["max_tilt_deg"] = float(rng.uniform(GATES["tilt_max_deg"] + 0.5, GATES["tilt_max_deg"] + 13.0))
         else:
             lift["final_contact"] = False
@@ -92,7 +92,7 @@ def _case(rng: np.random.Generator, scene: str, schedule: str) -> dict:
                                                          GATES["hold_contact_fraction_min"] - 0.02))
             if rng.random() < 2 / 3:  # the paper: two of three also exceed tilt
                 lift["max_tilt_deg"] = float(rng.uniform(GATES["tilt_max_deg"] + 0.5, GATES["tilt_max_deg"] + 8.0))
-                failed.append("hold.tilt")
+                failed.append(Gate.HOLD_TILT.value)
     used = (["fetcher.start_final", "fetcher.final_pickup", "fetcher.pickup_final"] if seq
             else ["guider.start_final", "fetcher.start_pickup", "fetcher.pickup_final"])
     if not success:
@@ -167,7 +167,7 @@ def _record(scene: str, seed: int, prov: str, schedule: str, case: dict | None, 
                      "levels": [], "agreement_with_scripted": False},
             "llm": llm, "actions": [],
             "terminal": {k: False for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},
-            "success": False, "first_failed_gate": "plan.invalid", "failed_checks": ["plan.invalid"],
+            "success": False, "first_failed_gate": Gate.PLAN_INVALID.value, "failed_checks": [Gate.PLAN_INVALID.value],
             "makespan_s": None, "sim_time_s": 0.0, "lift": None,
             "paths_m": {"guider": None, "fetcher": 0.0, "total": 0.0},
             "segments_m": {k: None for k in SEGMENTS}}

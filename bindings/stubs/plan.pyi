@@ -2,6 +2,7 @@
 # JSON crosses the boundary as str. Errors: guidefetch.errors (PlanParseError, PlanValidationError,
 # RegistryError, ConfigError, RecordError), each with .violations = [{"rule", "message"}].
 
+__version__: str
 RECORD_SCHEMA_VERSION: int
 """Run-record schema version this build reads and writes."""
 

@@ -11,6 +11,9 @@ the CLI prints; ``rules`` lists their rule ids. Python code raises them as
 Bases: ``PlanParseError``, ``PlanValidationError``, ``ConfigError`` and ``ShapeError`` are also
 ``ValueError``; ``RegistryError`` is also a ``KeyError`` (its ``str()`` is the plain message);
 ``BackendUnavailable`` and ``BackendError`` are also ``RuntimeError``.
+
+The LLM layer's two errors are Python subclasses of the same base: :class:`LLMRequestError` (a
+chat request failed after its bounded retries) and :class:`LLMUnavailable` (no model can answer).
 """
 from __future__ import annotations
 
@@ -26,7 +29,26 @@ from guidefetch._core import (
     ShapeError,
 )
 
+
+
+class LLMRequestError(GuideFetchError):
+    """A chat request failed after its bounded retries; ``violations`` holds every error seen
+    (rule ids ``llm.*``), ``latency_s`` the time spent."""
+
+    def __init__(self, message: str, violations: list[dict], latency_s: float):
+        super().__init__(message, violations)
+        self.latency_s = latency_s
+
+    @property
+    def rule(self) -> str:
+        return self.violations[-1]["rule"] if self.violations else "llm.error"
+
+
+class LLMUnavailable(GuideFetchError, RuntimeError):
+    """No model can answer: the embedded model is not installed and no endpoint is configured."""
+
+
 __all__ = [
-    "BackendError", "BackendUnavailable", "ConfigError", "GuideFetchError", "PlanParseError",
-    "PlanValidationError", "RecordError", "RegistryError", "ShapeError",
+    "BackendError", "BackendUnavailable", "ConfigError", "GuideFetchError", "LLMRequestError", "LLMUnavailable",
+    "PlanParseError", "PlanValidationError", "RecordError", "RegistryError", "ShapeError",
 ]

@@ -7,6 +7,9 @@ one to its Rust source.
 - :class:`Mode`: executor mode codes (``_core.MODES``), an :class:`enum.IntEnum`.
 - :data:`ROUTES`: route names, index = route id (``_core.ROUTES``); :data:`ROUTE` maps name → id.
 - :data:`ROBOTS`: robot names, index = robot id (``_core.ROBOTS``).
+- :class:`Gate`: gate ids (``_core.GATES``, the Rust ``Gate`` enum), a :class:`enum.StrEnum`:
+  ``Gate.HOLD_TILT == "hold.tilt"``; its order is the core's.
+- :class:`Skill`: the schema's skills (``_core.SKILLS``), a :class:`enum.StrEnum`.
 - :data:`SNAPSHOT_FIELDS`: snapshot column names (``_core.SNAPSHOT_FIELDS``); :class:`Field` maps
   each to its column index (vector fields such as ``object_x..z`` by their first component too,
   e.g. ``Field.OBJECT``).
@@ -20,10 +23,16 @@ from guidefetch import _core
 Mode = enum.IntEnum("Mode", dict(_core.MODES))  # type: ignore[misc]
 Mode.__doc__ = "Executor mode codes (``guidefetch._core.MODES``)."
 
+Gate = enum.StrEnum("Gate", {g.replace(".", "_").upper(): g for g in _core.GATES})  # type: ignore[misc]
+Gate.__doc__ = "Gate ids (``guidefetch._core.GATES``): the record's ``first_failed_gate`` and ``failed_checks``."
+Skill = enum.StrEnum("Skill", {s.upper(): s for s in _core.SKILLS})  # type: ignore[misc]
+Skill.__doc__ = "The plan schema's skills (``guidefetch._core.SKILLS``), in the core's order."
+
 ROUTES: tuple[str, ...] = tuple(_core.ROUTES)
 ROUTE: dict[str, int] = {name: i for i, name in enumerate(ROUTES)}
 NROUTE: int = len(ROUTES)
 ROBOTS: tuple[str, ...] = tuple(_core.ROBOTS)
+SKILLS: tuple[str, ...] = tuple(_core.SKILLS)
 SNAPSHOT_FIELDS: tuple[str, ...] = tuple(_core.SNAPSHOT_FIELDS)
 NFIELD: int = len(SNAPSHOT_FIELDS)
 
@@ -42,4 +51,4 @@ Field = enum.IntEnum("Field", _field_members())  # type: ignore[misc]
 Field.__doc__ = ("Snapshot column indices (``guidefetch._core.SNAPSHOT_FIELDS``); ``OBJECT`` is "
                  "``object_x``'s column, ``OBJECT_Q`` is ``object_qw``'s.")
 
-__all__ = ["Mode", "ROUTES", "ROUTE", "NROUTE", "ROBOTS", "SNAPSHOT_FIELDS", "NFIELD", "Field"]
+__all__ = ["Mode", "Gate", "Skill", "SKILLS", "ROUTES", "ROUTE", "NROUTE", "ROBOTS", "SNAPSHOT_FIELDS", "NFIELD", "Field"]

@@ -15,6 +15,29 @@ class Mode(IntEnum):
     PARKED = 9
     DONE = 10
 
+class Gate(StrEnum):
+    NAVIGATE_TIMEOUT = 'navigate.timeout'
+    MOVE_TIMEOUT = 'move.timeout'
+    GRASP_BILATERAL_CONTACT = 'grasp.bilateral_contact'
+    GRASP_TIMEOUT = 'grasp.timeout'
+    LIFT_PEAK_RISE = 'lift.peak_rise'
+    HOLD_RETAINED_RISE = 'hold.retained_rise'
+    HOLD_CONTACT_FRACTION = 'hold.contact_fraction'
+    HOLD_FINAL_CONTACT = 'hold.final_contact'
+    HOLD_SEPARATION = 'hold.separation'
+    HOLD_TILT = 'hold.tilt'
+    HOLD_GRASP_REFERENCE = 'hold.grasp_reference'
+    CARRY_TIMEOUT = 'carry.timeout'
+    EPISODE_TIMEOUT = 'episode.timeout'
+    PLAN_INVALID = 'plan.invalid'
+    SNAPSHOT_NON_FINITE = 'snapshot.non_finite'
+
+class Skill(StrEnum):
+    NAVIGATE = 'navigate'
+    MOVE = 'move'
+    GRASP = 'grasp'
+    CARRY = 'carry'
+
 class Field(IntEnum):
     TIME_S = 0
     GUIDER_X = 1
@@ -46,10 +69,11 @@ class Field(IntEnum):
     GRASP_REF_Y = 21
     GRASP_REF_Z = 22
 
+SKILLS: tuple[str, ...]
 ROUTES: tuple[str, ...]
 ROUTE: dict[str, int]
 NROUTE: int
 ROBOTS: tuple[str, ...]
 SNAPSHOT_FIELDS: tuple[str, ...]
 NFIELD: int
-__all__ = ['Mode', 'ROUTES', 'ROUTE', 'NROUTE', 'ROBOTS', 'SNAPSHOT_FIELDS', 'NFIELD', 'Field']
+__all__ = ['Mode', 'Gate', 'Skill', 'SKILLS', 'ROUTES', 'ROUTE', 'NROUTE', 'ROBOTS', 'SNAPSHOT_FIELDS', 'NFIELD', 'Field']

@@ -1,6 +1,8 @@
 """Constants of the statistical analysis (one place; the paper's Sec. 5.4 values)."""
 from __future__ import annotations
 
+from guidefetch.vocab import Gate
+
 #: two-sided confidence level of every interval (Wilson and bootstrap)
 CONFIDENCE = 0.95
 #: percentile-bootstrap resamples of the paired mean difference
@@ -20,4 +22,4 @@ SCHEDULE_ORDER = ("sequential", "parallel")
 PROVENANCE_ORDER = ("scripted", "online")
 
 #: the failure gate of an episode whose plan never validated (never simulated)
-PLAN_INVALID_GATE = "plan.invalid"
+PLAN_INVALID_GATE = Gate.PLAN_INVALID

@@ -42,6 +42,7 @@ import numpy as np
 import polars as pl
 
 from guidefetch.analysis import stats
+from guidefetch.vocab import Gate
 from guidefetch.analysis.config import (
     BOOTSTRAP_RESAMPLES,
     CONFIDENCE,
@@ -430,11 +431,11 @@ def outcome_class(success: bool, checks: list[str] | None) -> str:
     if success:
         return PAPER_CLASSES[0][0]
     checks = checks or []
-    if "hold.grasp_reference" in checks:
+    if Gate.HOLD_GRASP_REFERENCE in checks:
         return PAPER_CLASSES[1][0]
-    if "hold.final_contact" in checks:
+    if Gate.HOLD_FINAL_CONTACT in checks:
         return PAPER_CLASSES[3][0]
-    if "hold.tilt" in checks:
+    if Gate.HOLD_TILT in checks:
         return PAPER_CLASSES[2][0]
     if any(c.startswith("hold.") for c in checks):
         return OTHER_HOLD

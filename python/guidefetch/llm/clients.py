@@ -29,29 +29,13 @@ import threading
 import time
 from urllib.parse import urlsplit
 
-from guidefetch.errors import ConfigError, GuideFetchError
+from guidefetch.errors import ConfigError, LLMRequestError
 from guidefetch.llm.base import ChatResult, Deadline
 from guidefetch.llm.config import ClientConfig
 
 USER_AGENT = "guidefetch-llm/1"
 # cap on how much of an error body goes into a message
 ERROR_BODY_CHARS = 300
-
-
-class LLMRequestError(GuideFetchError):
-    """A chat request failed after its bounded retries; ``violations`` holds every error seen."""
-
-    def __init__(self, message: str, violations: list[dict], latency_s: float):
-        super().__init__(message, violations)
-        self.latency_s = latency_s
-
-    @property
-    def rule(self) -> str:
-        return self.violations[-1]["rule"] if self.violations else "llm.error"
-
-
-class LLMUnavailable(GuideFetchError, RuntimeError):
-    """No model can answer: the embedded model is not installed and no endpoint is configured."""
 
 
 # OpenAI-compatible structured-output modes, tried in this order (module doc)

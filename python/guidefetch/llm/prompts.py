@@ -15,13 +15,13 @@ import json
 from dataclasses import dataclass
 from functools import lru_cache
 
-from guidefetch import SCHEDULES
+from guidefetch import SCHEDULES, vocab
 from guidefetch.errors import ConfigError, RegistryError
 from guidefetch.llm.templates import (CUSTOM_TEMPLATE_ID, N_TEMPLATES, PARAPHRASES, TEMPLATES, paraphrase_id,
                                        template_id)
 
-# fixed order of the mission vocabulary (paper §3)
-SKILLS = ("navigate", "move", "grasp", "carry")
+# the mission vocabulary, in the core's (paper §3) order
+SKILLS = vocab.SKILLS
 
 SYSTEM_MESSAGE = (
     "You are the mission planner of a two-robot guide-and-fetch team. You turn one instruction into "

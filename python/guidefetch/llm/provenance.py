@@ -34,7 +34,9 @@ from functools import lru_cache
 
 from guidefetch.errors import PlanParseError, PlanValidationError
 from guidefetch.llm.base import Deadline
-from guidefetch.llm.clients import LLMRequestError, make_client
+from guidefetch.vocab import Gate
+from guidefetch.errors import LLMRequestError
+from guidefetch.llm.clients import make_client
 from guidefetch.llm.config import ClientConfig
 from guidefetch.llm.prompts import build_prompt, reask_message
 from guidefetch.llm.schema import plan_json_schema
@@ -42,7 +44,7 @@ from guidefetch.llm.templates import PARAPHRASES
 
 PROVENANCE = "online"
 OUTCOMES = ("accepted", "rejected", "truncated", "error")
-GATE_PLAN_INVALID = "plan.invalid"
+GATE_PLAN_INVALID = Gate.PLAN_INVALID
 
 
 def canonical_json(obj) -> str:
