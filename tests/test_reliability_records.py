@@ -1,7 +1,7 @@
 """Run-record storage under faults (issue 9): non-finite numbers, torn lines, interrupted manifest
 writes and a full disk.
 
-Records come from the real record builder (``guidefetch.sim.runner._record`` → ``_core.check_record``)
+Records come from the real record builder (``guidefetch.sim.runner.episode_record`` → ``_core.check_record``)
 where possible; faults are injected by monkeypatching the OS calls ``guidefetch.runs`` makes
 (``os.fsync``, ``os.replace``, the module's ``open``) and, where the test runs as root, by a real
 64 KiB tmpfs that fills up.
@@ -27,7 +27,7 @@ SEGMENTS = list(_core.ROUTES)  # the record's segments_m keys
 
 
 def _valid_record(seed: int = 0, schedule: str = "parallel") -> dict:
-    """A canonical record: the shape ``_record`` writes for a simulated episode (check_record passes)."""
+    """A canonical record: the shape ``episode_record`` writes for a simulated episode (check_record passes)."""
     from guidefetch.sim.perturb import perturbation
 
     plan = _core.scripted_plan_json("home", schedule)
@@ -508,13 +508,13 @@ def test_append_rejects_a_duplicate_episode_key(store):
 
 def test_plan_invalid_record_passes_the_schema():
     from guidefetch.sim.perturb import perturbation
-    from guidefetch.sim.runner import PlanOutcome, _record
+    from guidefetch.sim.runner import PlanOutcome, episode_record
 
     e = Episode("home", 0, "online", "parallel")
     plan = PlanOutcome(False, "I cannot plan that.", None,
                        [{"rule": "parse.no_json", "message": "no JSON object"}], None, "")
     cfg = {"gates": json.loads(_core.gate_config_json()), "controller": {}, "sim": {}}
-    rec = _record(e, plan, None, perturbation("home", 0), cfg, "cpu", 0.0, "test")
+    rec = episode_record(e, plan, None, perturbation("home", 0), cfg, "cpu", 0.0, "test")
     assert rec["first_failed_gate"] == "plan.invalid" and rec["segments_m"] == {k: None for k in SEGMENTS}
 
 

@@ -77,7 +77,7 @@ def _ik_model() -> mujoco.MjModel:
     """The fetcher's trunk (a mocap body) and arm only: the kinematics the IK needs."""
     return mujoco.MjModel.from_xml_string(f"""<mujoco model="fetcher_arm_ik">
   <compiler angle="radian" autolimits="true"/>
-  <worldbody><body name="fetcher_root" mocap="true">{robots._arm("fetcher")}</body></worldbody>
+  <worldbody><body name="fetcher_root" mocap="true">{robots.arm_xml("fetcher")}</body></worldbody>
 </mujoco>""")
 
 

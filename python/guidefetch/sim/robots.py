@@ -2,7 +2,7 @@
 
 - guider: Go2-class quadruped (trunk, 4 x hip/thigh/calf, foot spheres, planar lidar site).
 - fetcher: B2-class quadruped with a Unitree Z1 arm and the Unitree gripper, built from Unitree's
-  own description (:func:`_arm`): a fixed stator jaw on link06 and one revolute jaw (the mover).
+  own description (:func:`arm_xml`): a fixed stator jaw on link06 and one revolute jaw (the mover).
   Site ``fetcher_ee`` is Unitree's end-effector frame origin (the jaw hinge), ``fetcher_tcp`` the
   grasp point between the jaws.
 
@@ -173,7 +173,7 @@ def grip_torque_nm(lift_m: float = 0.08, lift_s: float = 1.5) -> float:
     return min(force * (x - C.GRIPPER_HINGE_POS_M), C.GRIPPER_TORQUE_MAX_NM)
 
 
-def _arm(p: str) -> str:
+def arm_xml(p: str) -> str:
     """Unitree Z1 (link00..link06) with the Unitree gripper (stator + mover), Unitree's frames.
 
     Link geoms are visual only (the mission's transported robot does not collide); the gripper's
@@ -238,7 +238,7 @@ def fetcher_xml(root: str = "mocap", pose=(0.0, 0.0, 0.0)) -> dict[str, str]:
       <site name="{p}_imu" pos="0 0 0" size="0.005"/>
       {_legs(p, C.FETCHER_HIP_OFFSET_M, C.FETCHER_THIGH_OFFSET_Y_M, C.FETCHER_THIGH_LENGTH_M,
              C.FETCHER_CALF_LENGTH_M, C.FETCHER_FOOT_RADIUS_M, C.FETCHER_LINK_MASS_KG, (0.07, 0.04, 0.022), collide)}
-      {_arm(p)}
+      {arm_xml(p)}
     </body>"""
     act = "".join(f'\n    <position name="{p}_{leg}_{j}" joint="{p}_{leg}_{j}_joint" class="{p}_{j}"/>'
                   for leg, _, _ in LEGS for j in ("hip", "thigh", "calf"))

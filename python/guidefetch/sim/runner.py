@@ -90,8 +90,10 @@ def online_plans(episodes: list[Episode], llm_config: dict | None) -> dict[tuple
     return out
 
 
-def _record(e: Episode, plan: PlanOutcome, result: dict | None, perturbation: dict, config: dict,
-            backend: str, wall_s: float, version: str, alignment: dict | None = None) -> dict:
+def episode_record(e: Episode, plan: PlanOutcome, result: dict | None, perturbation: dict, config: dict,
+                   backend: str, wall_s: float, version: str, alignment: dict | None = None) -> dict:
+    """One episode's run record (``result``: the executor's, None if it never ran), checked
+    against the record schema (``_core.check_record``)."""
     rec = {
         "schema_version": SCHEMA_VERSION, "episode_id": e.id, "scene": e.scene, "seed": e.seed,
         "provenance": e.provenance, "schedule": e.schedule, "backend": backend,
@@ -221,7 +223,7 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
         sim = [it for it in items if plans[it.e.key].accepted]
         for it in items:
             if not plans[it.e.key].accepted:
-                it.store.append(_record(it.e, plans[it.e.key], None, it.pert, it.config, backend, 0.0, version))
+                it.store.append(episode_record(it.e, plans[it.e.key], None, it.pert, it.config, backend, 0.0, version))
         stats = {}
         if sim:
             stats = _simulate(sim, plans, gates, controller, backend, version, progress, backend_kw or {}, stepping)
@@ -386,5 +388,5 @@ def _write(ex, be, items, plans, backend, version, worlds, t0) -> None:
     results = ex.results_json()
     for w in worlds:
         it = items[w]
-        it.store.append(_record(it.e, plans[it.e.key], json.loads(results[w]), it.pert, it.config,
-                                backend, time.perf_counter() - t0, version, alignment_record(be, w)))
+        it.store.append(episode_record(it.e, plans[it.e.key], json.loads(results[w]), it.pert, it.config,
+                                       backend, time.perf_counter() - t0, version, alignment_record(be, w)))
