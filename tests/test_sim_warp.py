@@ -452,7 +452,7 @@ def test_control_kernel_matches_numpy_controllers():
     from guidefetch.sim import constants as C
     from guidefetch.sim import controllers as K
     from guidefetch.sim import warp_kernels as WK
-    from guidefetch.sim.backend_cpu import ModelIndex
+    from guidefetch.sim.model import ModelIndex
     from guidefetch.sim.backend_warp import shared_mission_model
     from guidefetch.sim.registry import scene_geometry
 

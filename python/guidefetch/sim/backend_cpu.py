@@ -10,8 +10,6 @@ model copy and initial state once, before stabilization.
 """
 from __future__ import annotations
 
-import math
-
 import mujoco
 import mujoco.rollout
 import numpy as np
@@ -19,45 +17,12 @@ import numpy as np
 from guidefetch.sim import constants as C
 from guidefetch.sim import controllers as K
 from guidefetch.sim.backend import WorldSpec
-from guidefetch.sim.model import build_mission_model, snapshot_sensor_layout
-from guidefetch.sim.registry import scene_geometry
+from guidefetch.sim.model import ModelIndex, apply_world_model, build_mission_model, mission_start
+from guidefetch.vocab import NFIELD, ROBOTS, SNAPSHOT_FIELDS
 
 SPEC_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 SPEC_MOCAP = int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
 SPEC_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-
-
-def _name(m, kind, name) -> int:
-    i = mujoco.mj_name2id(m, kind, name)
-    if i < 0:
-        raise KeyError(f"model {m.names[:20]!r}...: no {kind.name} named {name!r}")
-    return i
-
-
-class ModelIndex:
-    """Name → index lookups of one mission model (identical across scenes)."""
-
-    LEGS = ("FL", "FR", "RL", "RR")
-    LEG_PHASE = {"FL": math.pi, "FR": 0.0, "RL": 0.0, "RR": math.pi}   # diagonal pairs trot together
-
-    def __init__(self, m: mujoco.MjModel):
-        A, J, B = mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY
-        self.leg_act = {r: np.array([_name(m, A, f"{r}_{leg}_{j}") for leg in self.LEGS
-                                     for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
-        self.leg_qadr = {r: np.array([m.jnt_qposadr[_name(m, J, f"{r}_{leg}_{j}_joint")] for leg in self.LEGS
-                                      for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
-        self.leg_dadr = {r: np.array([m.jnt_dofadr[_name(m, J, f"{r}_{leg}_{j}_joint")] for leg in self.LEGS
-                                      for j in ("hip", "thigh", "calf")]) for r in ("guider", "fetcher")}
-        self.arm_act = np.array([_name(m, A, f"fetcher_{j}") for j in C.ARM_JOINT_NAMES])
-        self.arm_qadr = np.array([m.jnt_qposadr[_name(m, J, f"fetcher_{j}")] for j in C.ARM_JOINT_NAMES])
-        self.gripper_act = _name(m, A, "fetcher_gripper")
-        self.mocap = {r: int(m.body_mocapid[_name(m, B, f"{r}_root")]) for r in ("guider", "fetcher")}
-        obj_j = _name(m, J, "handled_cup_joint")
-        self.obj_qadr = int(m.jnt_qposadr[obj_j])
-        self.obj_dadr = int(m.jnt_dofadr[obj_j])
-        self.obj_body = _name(m, B, "handled_cup")
-        self.sensors = snapshot_sensor_layout(m)
-        self.leg_phase = np.array([self.LEG_PHASE[leg] for leg in self.LEGS])
 
 
 class CpuBackend:
@@ -80,7 +45,7 @@ class CpuBackend:
         self.models = []
         for w in worlds:
             m = build_mission_model(w.scene)
-            self._perturb_model(m, w.perturbation)
+            apply_world_model(m, w.perturbation, float(self.cfg.fault_object_mass_scale))
             self.models.append(m)
         m0 = self.models[0]
         self.nstate = mujoco.mj_stateSize(m0, SPEC_STATE)
@@ -94,37 +59,23 @@ class CpuBackend:
         self._datas_by_scene = {sc: [mujoco.MjData(base[sc]) for _ in range(self.nthread)] for sc in base}
         self._pool = mujoco.rollout.Rollout(nthread=self.nthread)
 
-        # --- routes, starts, transport -----------------------------------------------------------
-        geoms = {s: scene_geometry(s) for s in base}
-        self.routes = K.RouteTable([{k: v["waypoints"] for k, v in geoms[w.scene]["routes"].items()} for w in worlds])
-        sched = np.array([w.schedule for w in worlds])
-        self.parked = sched == "sequential"
-        start = {r: np.array([[geoms[w.scene]["starts"][r][k] for k in ("x", "y")] for w in worlds]) for r in ("guider", "fetcher")}
-        syaw = {r: np.array([geoms[w.scene]["starts"][r]["yaw"] for w in worlds]) for r in ("guider", "fetcher")}
-        off = {r: np.array([w.perturbation[f"{r}_start_offset_m"][:2] for w in worlds]) for r in ("guider", "fetcher")}
-        start["guider"][self.parked] = np.asarray(C.PARKED_XY_M)
-        off["guider"][self.parked] = 0.0
+        # --- routes, starts, transport (model.mission_start: as the warp backend) --------------------
+        ms = mission_start(self.worlds)
+        geoms = self.geoms = ms.geoms
+        self.routes, self.parked = ms.routes, ms.parked
         speed = {"guider": 0.0 if self.cfg.fault_guider_blocked else self.cfg.guider_speed_mps,
                  "fetcher": self.cfg.fetcher_speed_mps}
-        self.transport = {r: K.RouteTransport(self.routes, start[r], syaw[r], off[r], speed[r], self.cfg.turn_blend_m,
-                                              self.cfg.yaw_rate_rps)
-                          for r in ("guider", "fetcher")}
-        from guidefetch.sim.grasp import GraspConfig, RegisteredAlignment
-        from guidefetch.sim.robots import jaw_open_rad, stand_height_m
-
-        self.geoms = geoms
-        self.grasp_cfg = GraspConfig()
-        self.alignment = RegisteredAlignment([w.scene for w in worlds], self.grasp_cfg)
-        self.jaw_open_rad = jaw_open_rad()
-
-        self.root_z = {r: stand_height_m(r) for r in ("guider", "fetcher")}
-        stand = {"guider": C.GUIDER_STAND_Q_RAD, "fetcher": C.FETCHER_STAND_Q_RAD}
+        self.transport = {r: K.RouteTransport(self.routes, ms.start_xy[r], ms.start_yaw[r], ms.offset_xy[r], speed[r],
+                                              self.cfg.turn_blend_m, self.cfg.yaw_rate_rps)
+                          for r in ROBOTS}
+        self.grasp_cfg, self.alignment, self.jaw_open_rad = ms.grasp_cfg, ms.alignment, ms.jaw_open_rad
+        self.root_z = ms.root_z
         gait = gait or self.cfg.gait
         self.gait_kind = gait
-        self.gait = {r: K.gait_from_config(gait, robot=r, stand_q=np.tile([stand[r][j] for j in ("hip", "thigh", "calf")], 4),
+        self.gait = {r: K.gait_from_config(gait, robot=r, stand_q=np.tile(ms.stand_q[r], 4),
                                            nworld=n, stride_m=self.cfg.gait_stride_m,
                                            thigh_amp=self.cfg.gait_thigh_amp_rad, calf_amp=self.cfg.gait_calf_amp_rad)
-                     for r in ("guider", "fetcher")}
+                     for r in ROBOTS}
         for g in self.gait.values():
             if hasattr(g, "LEG_PHASE"):
                 g.LEG_PHASE = ix.leg_phase
@@ -147,7 +98,7 @@ class CpuBackend:
         self._mquat = np.zeros((n, self.nsub, 2, 4))
         self.mocap_pos = np.zeros((n, 2, 3))
         self.mocap_quat = np.zeros((n, 2, 4))
-        for r in ("guider", "fetcher"):
+        for r in ROBOTS:
             k = ix.mocap[r]
             self.mocap_pos[:, k, :2] = self.transport[r].xy
             self.mocap_pos[:, k, 2] = self.root_z[r]
@@ -156,10 +107,8 @@ class CpuBackend:
         self.sync_rel = None
         self.last_snapshot = None
         self.active = np.ones(n, dtype=bool)
-        from guidefetch import _core
-
-        self.fields = {f: i for i, f in enumerate(_core.SNAPSHOT_FIELDS)}
-        self.nfield = len(self.fields)
+        self.fields = {f: i for i, f in enumerate(SNAPSHOT_FIELDS)}
+        self.nfield = NFIELD
         self.stand_ctrl = self.ctrl.copy()
         self._was_sync = np.zeros(n, dtype=bool)
         self.steps_total = 0
@@ -204,17 +153,6 @@ class CpuBackend:
             self.nav_cmd[active] = cmd[active]
         self.nav_cmd[~active] = 0.0
         self._tick += 1
-
-    def _perturb_model(self, m: mujoco.MjModel, p: dict) -> None:
-        from guidefetch.sim.world import apply_perturbation_to_model
-
-        apply_perturbation_to_model(m, p)
-        scale = float(self.cfg.fault_object_mass_scale)
-        if scale != 1.0:
-            b = self.ix.obj_body
-            m.body_mass[b] *= scale
-            m.body_inertia[b] *= scale
-            mujoco.mj_setConst(m, mujoco.MjData(m))
 
     def _place(self, m, d, i, w: WorldSpec) -> None:
         from guidefetch.sim.world import reset_mission_data

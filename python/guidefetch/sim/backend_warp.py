@@ -55,8 +55,9 @@ from guidefetch.errors import BackendUnavailable, ConfigError
 from guidefetch.sim import constants as C
 from guidefetch.sim import controllers as K
 from guidefetch.sim.backend import WorldSpec
-from guidefetch.sim.backend_cpu import ModelIndex, _name
-from guidefetch.sim.model import SEPARATION_CUTOFF_M
+from guidefetch.sim.model import (SEPARATION_CUTOFF_M, MissionStart, ModelIndex, apply_world_model, mission_start,
+                                  name_id)
+from guidefetch.vocab import ROBOTS
 
 SEPARATION_PROBE_GEOM = "object_base_probe"      # sensor-only mesh twin of SEPARATION_GEOMS[0]
 SEPARATION_GEOMS = ("object_base", "pickup_support")    # the boxes the sensor's distance is between
@@ -185,18 +186,11 @@ def set_device_options(m, mjw, iterations: int, box_box: str) -> None:
 def world_model_fields(shared: mujoco.MjModel, scene_model: mujoco.MjModel, w: WorldSpec,
                        mass_scale: float = 1.0) -> dict[str, np.ndarray]:
     """The BATCHED_FIELDS of one world: its scene's stripped model with the perturbation applied
-    exactly as the CPU backend applies it (world.apply_perturbation_to_model, then mj_setConst)."""
+    exactly as the CPU backend applies it (:func:`guidefetch.sim.model.apply_world_model`)."""
     import copy
 
-    from guidefetch.sim.world import apply_perturbation_to_model
-
     m = copy.deepcopy(scene_model)
-    apply_perturbation_to_model(m, w.perturbation)
-    if mass_scale != 1.0:
-        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
-        m.body_mass[b] *= mass_scale
-        m.body_inertia[b] *= mass_scale
-        mujoco.mj_setConst(m, mujoco.MjData(m))
+    apply_world_model(m, w.perturbation, mass_scale)
     out = {}
     for f in BATCHED_FIELDS:
         v = np.array(getattr(m, f), dtype=np.float64)
@@ -280,31 +274,16 @@ class WarpBackend:
         self.nfield = len(self.fields)
         self._check_field_layout()
 
-        # --- host-side geometry, routes, starts (identical to CpuBackend) ----------------------
-        from guidefetch.sim.registry import scene_geometry
-        from guidefetch.sim.robots import stand_height_m
-
-        geoms = {s: scene_geometry(s) for s in scene_models}
-        self.geoms = geoms
-        self.routes = K.RouteTable([{k: v["waypoints"] for k, v in geoms[w.scene]["routes"].items()} for w in worlds])
-        self.parked = np.array([w.schedule == "sequential" for w in worlds])
-        start = {r: np.array([[geoms[w.scene]["starts"][r][k] for k in ("x", "y")] for w in worlds], float)
-                 for r in ("guider", "fetcher")}
-        syaw = {r: np.array([geoms[w.scene]["starts"][r]["yaw"] for w in worlds], float) for r in ("guider", "fetcher")}
-        off = {r: np.array([w.perturbation[f"{r}_start_offset_m"][:2] for w in worlds], float) for r in ("guider", "fetcher")}
-        start["guider"][self.parked] = np.asarray(C.PARKED_XY_M)
-        off["guider"][self.parked] = 0.0
-        self.offset_xy = np.stack([off["guider"], off["fetcher"]], 1)            # (n, 2, 2)
-        self.root_z = {r: stand_height_m(r) for r in ("guider", "fetcher")}
+        # --- routes, starts, grasp alignment (model.mission_start: as the CPU backend) -------------
+        ms = mission_start(self.worlds)
+        self.geoms, self.routes, self.parked, self.root_z = ms.geoms, ms.routes, ms.parked, ms.root_z
+        self.offset_xy = np.stack([ms.offset_xy[r] for r in ROBOTS], 1)             # (n, 2 robots, 2)
         from guidefetch.sim import grasp as G_
-        from guidefetch.sim.robots import jaw_open_rad
 
         if (WK.K_STOW, WK.K_STAGE, WK.K_PREGRASP, WK.K_GRASP, WK.K_LIFT, WK.NKEY) != (
                 G_.K_STOW, G_.K_STAGE, G_.K_PREGRASP, G_.K_GRASP, G_.K_LIFT, G_.NKEY):
             raise ConfigError("backend warp: warp_kernels' keyframe slots differ from sim/controllers.py's")
-        self.grasp_cfg = G_.GraspConfig()
-        self.alignment = G_.RegisteredAlignment([w.scene for w in worlds], self.grasp_cfg)
-        self.jaw_open_rad = jaw_open_rad()
+        self.grasp_cfg, self.alignment, self.jaw_open_rad = ms.grasp_cfg, ms.alignment, ms.jaw_open_rad
         self.exec_cfg: dict | None = None
 
         # --- model with batched per-world fields --------------------------------------------------
@@ -324,8 +303,8 @@ class WarpBackend:
             self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
             self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
             self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
-        self._initial_state(start, syaw)
-        self._alloc(start, syaw)
+        self._initial_state()
+        self._alloc(ms)
         self.use_graph = (dev.startswith("cuda") if use_graph is None else bool(use_graph))
         self._graph_tick = self._graph_phys = self._graph_kin = None
         self.time_w = np.zeros(n)
@@ -344,7 +323,7 @@ class WarpBackend:
         if bad or self.nfield != 23:
             raise ConfigError(f"backend warp: snapshot layout (column: kernel, _core) mismatch {bad}; nfield {self.nfield}")
 
-    def _initial_state(self, start, syaw) -> None:
+    def _initial_state(self) -> None:
         """Per-world initial state by the CPU path (world.reset_mission_data) on the shared model."""
         from guidefetch.sim.world import reset_mission_data
 
@@ -372,7 +351,7 @@ class WarpBackend:
             self.d.geom_xpos.assign(xpos.astype(np.float32))
             self.d.geom_xmat.assign(xmat.astype(np.float32))
 
-    def _alloc(self, start, syaw) -> None:
+    def _alloc(self, ms: MissionStart) -> None:
         wp, n, ns, ix, WK = self.wp, self.nworld, self.nsub, self.ix, self.WK
         dev = self.device
         f64, i32 = wp.float64, wp.int32
@@ -385,34 +364,33 @@ class WarpBackend:
         self.count = A(self.routes.count.astype(np.int32), i32)
         self.length = A(np.nan_to_num(self.routes.length_m, nan=0.0))
         self.offset = A(self.offset_xy)
-        stand = [C.GUIDER_STAND_Q_RAD, C.FETCHER_STAND_Q_RAD]
-        self.stand_q = A(np.array([[s[j] for j in ("hip", "thigh", "calf")] for s in stand]))
+        self.stand_q = A(np.stack([ms.stand_q[r] for r in ROBOTS]))
         self.leg_phase = A(ix.leg_phase)
-        self.leg_act = A(np.stack([ix.leg_act["guider"], ix.leg_act["fetcher"]]).astype(np.int32), i32)
+        self.leg_act = A(np.stack([ix.leg_act[r] for r in ROBOTS]).astype(np.int32), i32)
         self.arm_act = A(ix.arm_act.astype(np.int32), i32)
         self.jaw_act = int(ix.gripper_act)
         self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
         mjm, B, S, G = self.mjm, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_GEOM
-        kid = [ix.obj_body, _name(mjm, S, "fetcher_ee"), _name(mjm, S, "object_grasp_ref"),
-               _name(mjm, B, "guider_root"), _name(mjm, B, "fetcher_root"),
-               _name(mjm, B, "fetcher_gripper_stator"), _name(mjm, B, "fetcher_gripper_mover")]
+        kid = [ix.obj_body, name_id(mjm, S, "fetcher_ee"), name_id(mjm, S, "object_grasp_ref"),
+               name_id(mjm, B, "guider_root"), name_id(mjm, B, "fetcher_root"),
+               name_id(mjm, B, "fetcher_gripper_stator"), name_id(mjm, B, "fetcher_gripper_mover")]
         assert len(kid) == WK.NKID
         self.kid = A(np.array(kid, np.int32), i32)
         self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
         from mujoco_warp._src.types import ContactType
 
         self._constraint_bit = int(ContactType.CONSTRAINT)
-        sep_g = [_name(mjm, G, g) for g in SEPARATION_GEOMS]
+        sep_g = [name_id(mjm, G, g) for g in SEPARATION_GEOMS]
         types = [int(mjm.geom_type[g]) for g in sep_g]
         if types != [int(mujoco.mjtGeom.mjGEOM_BOX)] * 2:
             raise ConfigError(f"backend warp: separation expects box geoms {SEPARATION_GEOMS}; found types {types}")
         self.sep_geom = A(np.array(sep_g, np.int32), i32)
         self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
-        xy0 = np.stack([start["guider"], start["fetcher"]], 1) + self.offset_xy
+        xy0 = np.stack([ms.start_xy[r] for r in ROBOTS], 1) + self.offset_xy
         self.t_route = A(np.full((n, 2), -1, np.int32), i32)
         self.t_s = A(np.zeros((n, 2)))
         self.t_xy = A(xy0)
-        self.t_yaw = A(np.stack([syaw["guider"], syaw["fetcher"]], 1))
+        self.t_yaw = A(np.stack([ms.start_yaw[r] for r in ROBOTS], 1))
         self.travelled = A(np.zeros((n, 2)))
         self.phase = A(np.zeros((n, 2)))
         self.was_sync = A(np.zeros(n, np.int32), i32)

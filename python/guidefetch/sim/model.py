@@ -12,18 +12,36 @@ guider_root_pos (3), fetcher_root_pos (3). ``stator_contact`` / ``jaw_contact`` 
 ``data="found"``: the NUMBER of contacts between a gripper side (the stator body, the mover body)
 and the cup (> 0 means touching). ``separation`` is the
 signed distance between ``object_base`` (through its mesh twin ``object_base_probe``) and ``pickup_support`` (cut off at ``SEPARATION_CUTOFF_M``).
+
+Shared by both backends (``backend_cpu``, ``backend_warp``):
+
+- :func:`name_id` and :class:`ModelIndex`: name → index lookups of a mission model (the same in
+  every scene, and in the warp backend's stripped model);
+- :func:`apply_world_model`: one world's perturbation (and the heavy-object fault) applied to its
+  model, as both backends' physics see it;
+- :func:`mission_start`: the per-world mission start (routes, start poses and offsets, parked
+  guiders, root heights, standing pose, grasp alignment) both backends set up the same way.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
+import math
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from guidefetch.sim import constants as C
+from guidefetch.sim import controllers as K
 from guidefetch.sim.objects import object_assets_xml, object_xml
 from guidefetch.sim.registry import scene_geometry
 from guidefetch.sim.robots import fetcher_xml, guider_xml, stand_height_m
+from guidefetch.vocab import ROBOTS
+
+if TYPE_CHECKING:
+    from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.grasp import GraspConfig, RegisteredAlignment
 
 SEPARATION_CUTOFF_M = 1.0
 SENSORS = (("object_pos", 3), ("object_quat", 4), ("ee_pos", 3), ("grasp_ref_pos", 3),
@@ -170,3 +188,101 @@ def snapshot_sensor_layout(model: mujoco.MjModel) -> dict[str, tuple[int, int]]:
 def root_height_m(robot: str) -> float:
     """Height of the mocap root in mission worlds (the nominal standing height)."""
     return stand_height_m(robot)
+
+
+# --- name → index lookups (both backends) --------------------------------------------------------
+def name_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    """Index of the ``kind`` element named ``name`` in ``m``; KeyError naming it if there is none."""
+    i = mujoco.mj_name2id(m, kind, name)
+    if i < 0:
+        raise KeyError(f"model {m.names[:20]!r}...: no {kind.name} named {name!r}")
+    return i
+
+
+class ModelIndex:
+    """Name → index lookups of one mission model (identical across scenes, and in the warp
+    backend's stripped model, which has no sensors: ``sensors`` is then empty)."""
+
+    LEGS = ("FL", "FR", "RL", "RR")
+    LEG_PHASE = {"FL": math.pi, "FR": 0.0, "RL": 0.0, "RR": math.pi}   # diagonal pairs trot together
+
+    def __init__(self, m: mujoco.MjModel):
+        A, J, B, S = (mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY,
+                      mujoco.mjtObj.mjOBJ_SITE)
+        self.leg_act = {r: np.array([name_id(m, A, f"{r}_{leg}_{j}") for leg in self.LEGS
+                                     for j in ("hip", "thigh", "calf")]) for r in ROBOTS}
+        self.leg_qadr = {r: np.array([m.jnt_qposadr[name_id(m, J, f"{r}_{leg}_{j}_joint")] for leg in self.LEGS
+                                      for j in ("hip", "thigh", "calf")]) for r in ROBOTS}
+        self.leg_dadr = {r: np.array([m.jnt_dofadr[name_id(m, J, f"{r}_{leg}_{j}_joint")] for leg in self.LEGS
+                                      for j in ("hip", "thigh", "calf")]) for r in ROBOTS}
+        self.arm_act = np.array([name_id(m, A, f"fetcher_{j}") for j in C.ARM_JOINT_NAMES])
+        self.arm_qadr = np.array([m.jnt_qposadr[name_id(m, J, f"fetcher_{j}")] for j in C.ARM_JOINT_NAMES])
+        self.gripper_act = name_id(m, A, "fetcher_gripper")
+        self.root_body = {r: name_id(m, B, f"{r}_root") for r in ROBOTS}
+        self.mocap = {r: int(m.body_mocapid[self.root_body[r]]) for r in ROBOTS}
+        obj_j = name_id(m, J, "handled_cup_joint")
+        self.obj_qadr = int(m.jnt_qposadr[obj_j])
+        self.obj_dadr = int(m.jnt_dofadr[obj_j])
+        self.obj_body = name_id(m, B, "handled_cup")
+        # what the snapshot's frame and contact sensors observe (the warp backend reads them directly)
+        self.ee_site = name_id(m, S, "fetcher_ee")
+        self.grasp_ref_site = name_id(m, S, "object_grasp_ref")
+        self.gripper_body = (name_id(m, B, "fetcher_gripper_stator"), name_id(m, B, "fetcher_gripper_mover"))
+        self.sensors = snapshot_sensor_layout(m)
+        self.leg_phase = np.array([self.LEG_PHASE[leg] for leg in self.LEGS])
+
+
+# --- per-world setup (both backends) --------------------------------------------------------------
+def apply_world_model(m: mujoco.MjModel, perturbation: dict, object_mass_scale: float = 1.0) -> None:
+    """One world's model fields, in place: its perturbation (world.apply_perturbation_to_model),
+    then the heavy-object fault's mass and inertia scale (``ControllerConfig.fault_object_mass_scale``)
+    and the constants derived from them (mj_setConst)."""
+    from guidefetch.sim.world import apply_perturbation_to_model
+
+    apply_perturbation_to_model(m, perturbation)
+    if object_mass_scale != 1.0:
+        b = name_id(m, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
+        m.body_mass[b] *= object_mass_scale
+        m.body_inertia[b] *= object_mass_scale
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+
+
+@dataclasses.dataclass
+class MissionStart:
+    """Where and how every world of a batch starts its mission, as both backends set it up.
+    Per-robot entries are keyed by robot name (``vocab.ROBOTS``)."""
+
+    geoms: dict[str, dict]               # scene -> its registered geometry (registry.scene_geometry)
+    routes: K.RouteTable                 # every world's routes
+    parked: np.ndarray                   # (nworld,) bool: sequential worlds (the guider parked outside the scene)
+    start_xy: dict[str, np.ndarray]      # (nworld, 2) route start (a parked guider: PARKED_XY_M)
+    start_yaw: dict[str, np.ndarray]     # (nworld,) heading at the start (rad)
+    offset_xy: dict[str, np.ndarray]     # (nworld, 2) start offset (perturbation; 0 for a parked guider)
+    root_z: dict[str, float]             # mocap root height (robots.stand_height_m)
+    stand_q: dict[str, np.ndarray]       # (3,) hip, thigh, calf standing targets (every leg)
+    grasp_cfg: GraspConfig
+    alignment: RegisteredAlignment       # the fetcher's arm keyframes, solved per world at STAGE
+    jaw_open_rad: float
+
+
+def mission_start(worlds: list[WorldSpec]) -> MissionStart:
+    """The :class:`MissionStart` of ``worlds`` (setup only, not in the tick loop)."""
+    from guidefetch.sim.grasp import GraspConfig, RegisteredAlignment
+    from guidefetch.sim.robots import jaw_open_rad
+
+    geoms = {s: scene_geometry(s) for s in sorted({w.scene for w in worlds})}
+    routes = K.RouteTable([{k: v["waypoints"] for k, v in geoms[w.scene]["routes"].items()} for w in worlds])
+    parked = np.array([w.schedule == "sequential" for w in worlds], dtype=bool)
+    start = {r: np.array([[geoms[w.scene]["starts"][r][k] for k in ("x", "y")] for w in worlds], float)
+             for r in ROBOTS}
+    syaw = {r: np.array([geoms[w.scene]["starts"][r]["yaw"] for w in worlds], float) for r in ROBOTS}
+    off = {r: np.array([w.perturbation[f"{r}_start_offset_m"][:2] for w in worlds], float) for r in ROBOTS}
+    start["guider"][parked] = np.asarray(C.PARKED_XY_M)
+    off["guider"][parked] = 0.0
+    stand = {"guider": C.GUIDER_STAND_Q_RAD, "fetcher": C.FETCHER_STAND_Q_RAD}
+    grasp_cfg = GraspConfig()
+    return MissionStart(geoms=geoms, routes=routes, parked=parked, start_xy=start, start_yaw=syaw, offset_xy=off,
+                        root_z={r: stand_height_m(r) for r in ROBOTS},
+                        stand_q={r: np.array([stand[r][j] for j in ("hip", "thigh", "calf")]) for r in ROBOTS},
+                        grasp_cfg=grasp_cfg, alignment=RegisteredAlignment([w.scene for w in worlds], grasp_cfg),
+                        jaw_open_rad=jaw_open_rad())
