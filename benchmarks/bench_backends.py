@@ -46,7 +46,7 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
     import mujoco_warp as mjw
 
     from guidefetch.sim import constants as C
-    from guidefetch.sim.backend_warp import _strip_visual, set_device_options
+    from guidefetch.sim.warp_model import set_device_options, strip_visual
     from guidefetch.sim.model import mission_xml
     from guidefetch.sim.world import reset_mission_data
 
@@ -54,7 +54,7 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
     graphs = []
     keep = []
     for s in ("home", "supermarket", "hospital"):
-        mjm = _strip_visual(mission_xml(s), C.WARP_JACOBIAN)   # the backend's device model, per scene
+        mjm = strip_visual(mission_xml(s), C.WARP_JACOBIAN)   # the backend's device model, per scene
         d0 = mujoco.MjData(mjm)
         reset_mission_data(mjm, d0, s, "parallel", None)
         m = mjw.put_model(mjm)

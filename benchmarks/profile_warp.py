@@ -98,20 +98,20 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
     kw, opt, diag = parse_variant(variant)
     if "nocollide" in diag:
         # diagnostic: take one geom out of collision in the device model, to price its pairs
-        import guidefetch.sim.backend_warp as BW
-        real = BW.shared_mission_model
+        import guidefetch.sim.warp_model as WM
+        real = WM.shared_mission_model
 
         def patched(scenes, jacobian="auto"):
             ref, per = real(scenes, jacobian)
             g = mujoco.mj_name2id(ref, mujoco.mjtObj.mjOBJ_GEOM, diag["nocollide"])
             ref.geom_contype[g] = ref.geom_conaffinity[g] = 0
             return ref, per
-        BW.shared_mission_model = patched
+        WM.shared_mission_model = patched
     try:
         be = WarpBackend(worlds, **kw)
     finally:
         if "nocollide" in diag:
-            BW.shared_mission_model = real
+            WM.shared_mission_model = real
     if "ccdit" in diag:
         be.m.opt.ccd_iterations = int(diag["ccdit"])
     if diag.get("multiccd") == "off":

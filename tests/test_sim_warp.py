@@ -82,7 +82,7 @@ def test_shared_model_serves_all_scenes_and_batched_fields_match_cpu_models():
     import mujoco
 
     from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.backend_warp import BATCHED_FIELDS, shared_mission_model, world_model_fields
+    from guidefetch.sim.warp_model import BATCHED_FIELDS, shared_mission_model, world_model_fields
     from guidefetch.sim.model import build_mission_model
     from guidefetch.sim.perturb import perturbation
     from guidefetch.sim.world import apply_perturbation_to_model
@@ -119,8 +119,8 @@ def test_shared_model_serves_all_scenes_and_batched_fields_match_cpu_models():
 
 def test_shared_model_refuses_scenes_that_differ_physically(monkeypatch):
     from guidefetch.errors import ConfigError
-    from guidefetch.sim import backend_warp as bw
     from guidefetch.sim import model as M
+    from guidefetch.sim import warp_model as WM
 
     real = M.mission_xml
 
@@ -132,7 +132,7 @@ def test_shared_model_refuses_scenes_that_differ_physically(monkeypatch):
 
     monkeypatch.setattr(M, "mission_xml", tampered)
     with pytest.raises(ConfigError, match="hospital"):
-        bw.shared_mission_model(["home", "hospital"])
+        WM.shared_mission_model(["home", "hospital"])
 
 
 # --- mixed-scene batch: per-world scene geometry (regression: every world had home's support) -----
@@ -155,8 +155,8 @@ def test_static_geom_poses_are_each_worlds_own_scene():
     import mujoco
 
     from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.backend_warp import (shared_mission_model, static_geom_mask, static_geom_poses,
-                                             world_model_fields)
+    from guidefetch.sim.warp_model import (shared_mission_model, static_geom_mask, static_geom_poses,
+                                           world_model_fields)
     from guidefetch.sim.perturb import perturbation
 
     shared, per_scene = shared_mission_model(MIXED)
@@ -180,7 +180,7 @@ def test_stripped_model_drops_cameras_lights_and_takes_the_jacobian_layout():
     import mujoco
 
     from guidefetch.errors import ConfigError
-    from guidefetch.sim.backend_warp import shared_mission_model
+    from guidefetch.sim.warp_model import shared_mission_model
 
     shared, _ = shared_mission_model(["home"], jacobian="dense")
     assert shared.ncam == 0 and shared.nlight == 0
@@ -453,7 +453,7 @@ def test_control_kernel_matches_numpy_controllers():
     from guidefetch.sim import controllers as K
     from guidefetch.sim import warp_kernels as WK
     from guidefetch.sim.model import ModelIndex
-    from guidefetch.sim.backend_warp import shared_mission_model
+    from guidefetch.sim.warp_model import shared_mission_model
     from guidefetch.sim.registry import scene_geometry
 
     wp.config.quiet = True

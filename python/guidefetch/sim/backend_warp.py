@@ -1,28 +1,23 @@
 """GPU backend: every world of the batch in ONE mujoco_warp model/data pair, controllers as warp
-kernels, ``nsub`` physics substeps per control tick replayed as one CUDA graph.
+kernels (``sim/warp_kernels.py``), ``nsub`` physics substeps per control tick replayed as one CUDA
+graph.
 
-Scenes share one batch (measured choice, docs/GPU.md): the three mission models differ
-physically only in the pickup support's pose and size (the floor is an infinite plane; walls,
-furniture and the seat are visual-only geoms that never collide, paper 5.1). Stripping those visual
-geoms gives three models with identical structure, so one shared model serves every world and the
-scene-specific geometry goes, like the per-world perturbations (object mass/inertia, contact
-friction), into batched model fields with a leading ``nworld`` dimension
-(``put_model(batch_sizes=...)``). :func:`shared_mission_model` checks that claim field by field
-and refuses to run if any other physical field differs. One model means one graph launch per tick
-instead of one per scene. mujoco_warp never recomputes the pose of world-welded geoms (the support)
-in its step, so their per-world ``geom_xpos``/``geom_xmat`` are written into the data once at setup
-(:func:`static_geom_poses`); batched ``geom_pos`` alone does not move them.
+The device model -- one stripped mission model shared by every scene of the batch, with the
+scene geometry and the per-world perturbations in batched model fields -- is prepared on the host
+by :mod:`guidefetch.sim.warp_model`; this module puts it on the device and runs it. The mission
+start (routes, start poses and offsets, parked guiders, standing pose, grasp alignment) is
+:func:`guidefetch.sim.model.mission_start`, the same as the CPU backend's.
 
 One control tick (``tick``)::
 
-    host: pack executor commands -> pinned (nworld, 8) float64; launch the tick graph; synchronize
+    host: pack executor commands -> pinned (nworld, NCMD) float64; launch the tick graph; synchronize
     graph: H2D commands, control_tick (transport, gait, arm, sync capture)
            nsub x [substep_begin (snapshot row k-1 | mocap of k, frozen hold), mjw.step, pad_contacts]
            tick_finish (last snapshot row, object sync, frozen rows, anchors), advance_clock,
            D2H snapshot (nworld, nsub, NFIELD) float64 -> pinned numpy view -> executor
 
-The device model carries no sensors (:func:`_strip_visual`): the snapshot rows read what the CPU
-backend's sensors read from the step's kinematics and contacts, and compute the separation.
+The device model carries no sensors (``warp_model.strip_visual``): the snapshot rows read what the
+CPU backend's sensors read from the step's kinematics and contacts, and compute the separation.
 
 Event stepping (``sim/stepping.py``) marks per tick which worlds advance (``CMD_ACTIVE``) and
 which of those the physics steps (``CMD_PHYS``); the others get rigid rows from their anchors
@@ -54,27 +49,10 @@ import numpy as np
 from guidefetch.errors import BackendUnavailable, ConfigError
 from guidefetch.sim import constants as C
 from guidefetch.sim import controllers as K
+from guidefetch.sim import warp_model as WM
 from guidefetch.sim.backend import WorldSpec
-from guidefetch.sim.model import (SEPARATION_CUTOFF_M, MissionStart, ModelIndex, apply_world_model, mission_start,
-                                  name_id)
+from guidefetch.sim.model import SEPARATION_CUTOFF_M, MissionStart, ModelIndex, mission_start
 from guidefetch.vocab import ROBOTS
-
-SEPARATION_PROBE_GEOM = "object_base_probe"      # sensor-only mesh twin of SEPARATION_GEOMS[0]
-SEPARATION_GEOMS = ("object_base", "pickup_support")    # the boxes the sensor's distance is between
-
-# Model fields that may differ between worlds; each is a batched ("*") mujoco_warp Model field.
-BATCHED_FIELDS = ("body_mass", "body_inertia", "body_invweight0", "body_subtreemass", "dof_invweight0",
-                  "actuator_acc0", "geom_friction", "geom_pos", "geom_quat", "geom_size", "geom_aabb",
-                  "geom_rbound")
-# MjModel fields that differ between scene models but never reach the dynamics: the free cup body's
-# default pose (qpos0; initial state is set), names, camera, light, static BVH, and the
-# qpos0-derived constants re-derived per world by mj_setConst.
-IGNORED_DIFFS = ("qpos0", "qpos_spring", "cam_", "light_", "name_", "bvh_",
-                 "dof_M0", "dof_length", "stat", "names", "paths", "text_", "tex_", "mat_")
-# body_pos/body_quat may differ only for bodies whose pose is state, not model: mocap bodies
-# (mocap_pos is data) and free-joint bodies (qpos). A static body that moved between scenes would
-# carry world-static geoms whose poses mujoco_warp never recomputes (see static_geom_poses).
-BODY_POSE_FIELDS = ("body_pos", "body_quat")
 
 
 def _import_warp(device: str | None):
@@ -90,146 +68,6 @@ def _import_warp(device: str | None):
         raise BackendUnavailable("backend warp: expected a CUDA device; found none "
                                  "(use --backend cpu, or GUIDEFETCH_WARP_DEVICE=cpu for a slow smoke test)")
     return wp, mjw, dev
-
-
-_JACOBIAN = {"auto": mujoco.mjtJacobian.mjJAC_AUTO, "dense": mujoco.mjtJacobian.mjJAC_DENSE,
-             "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
-
-
-def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
-    """Mission model without what never reaches the dynamics: the non-colliding worldbody geoms
-    (visual-only scene furniture), cameras and lights (mujoco_warp updates their poses every
-    step: two kernel launches per substep for nothing), and every sensor, with the separation
-    sensor's sensor-only probe geom: the snapshot kernels read what the CPU backend's sensors
-    read straight from the step's kinematics and contacts (warp_kernels._snapshot_row,
-    pad_contacts, separation). With the sensors, a mujoco_warp step launched 6 more kernels
-    (tools/count_launches.py: sensor stages, contact matching and sorting, and the distance
-    sensor's mesh-box pair in the convex CCD kernel, EPA while the cup rests, in every world and
-    substep)."""
-    spec = mujoco.MjSpec.from_string(xml)
-    for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
-        spec.delete(g)
-    for find, name in ((spec.geom, SEPARATION_PROBE_GEOM), (spec.mesh, SEPARATION_PROBE_GEOM + "_mesh")):
-        el = find(name)
-        if el is None:
-            raise ConfigError(f"backend warp: expected {name!r} (the separation sensor's probe) in the "
-                              "mission model; found none")
-        spec.delete(el)
-    for sensor in list(spec.sensors):
-        spec.delete(sensor)
-    for c in list(spec.cameras):
-        spec.delete(c)
-    for light in list(spec.lights):
-        spec.delete(light)
-    if jacobian not in _JACOBIAN:
-        raise ConfigError(f"backend warp: jacobian expected one of {sorted(_JACOBIAN)}; found {jacobian!r}")
-    spec.option.jacobian = _JACOBIAN[jacobian]     # the layout of the linear algebra, not the physics
-    return spec.compile()
-
-
-def shared_mission_model(scenes, jacobian: str = "auto") -> tuple[mujoco.MjModel, dict[str, mujoco.MjModel]]:
-    """One stripped model serving every scene, plus each scene's stripped model (for its geom
-    fields). Raises ConfigError naming the field if scenes differ outside BATCHED_FIELDS."""
-    from guidefetch.sim.model import mission_xml
-
-    stripped = {s: _strip_visual(mission_xml(s), jacobian) for s in ("home", "supermarket", "hospital")}
-    ref = stripped["home"]
-    allowed = set(BATCHED_FIELDS)
-    free_body = np.zeros(ref.nbody, bool)
-    free_body[ref.jnt_bodyid[ref.jnt_type == mujoco.mjtJoint.mjJNT_FREE]] = True
-    state_posed = (ref.body_mocapid >= 0) | free_body
-    for s, m in stripped.items():
-        for name in BODY_POSE_FIELDS:
-            a, b = getattr(ref, name), getattr(m, name)
-            bad = np.nonzero(~state_posed & ~np.all(a == b, axis=1))[0]
-            if bad.size:
-                raise ConfigError(f"backend warp: scene {s!r} differs from 'home' in {name} of static body "
-                                  f"{ref.body(int(bad[0])).name!r}; expected differences only for mocap or "
-                                  "free bodies, so the scenes cannot share one model")
-        for name in dir(ref):
-            if (name.startswith("_") or name in allowed or name in BODY_POSE_FIELDS
-                    or name.startswith(IGNORED_DIFFS)):
-                continue
-            a = getattr(ref, name, None)
-            if not isinstance(a, np.ndarray):
-                continue
-            b = getattr(m, name)
-            if a.shape != b.shape or (a.dtype.kind in "fiub" and not np.array_equal(a, b)):
-                raise ConfigError(f"backend warp: scene {s!r} differs from 'home' in model field {name!r} "
-                                  f"(shapes {a.shape} vs {b.shape}); it is not a batched field, so the "
-                                  "scenes cannot share one model")
-        for f in ("timestep", "integrator", "cone", "solver", "iterations", "ls_iterations", "tolerance",
-                  "impratio", "noslip_iterations"):
-            if getattr(ref.opt, f) != getattr(m.opt, f):
-                raise ConfigError(f"backend warp: scene {s!r} option {f} differs from 'home'")
-    return ref, {s: stripped[s] for s in sorted(set(scenes))}
-
-
-def set_device_options(m, mjw, iterations: int, box_box: str) -> None:
-    """The warp backend's solver, collider and sensor settings on a mujoco_warp ``Model``:
-    - sensors off: the device model has none, and with the flag mujoco_warp skips its sensor
-      stages on the host too (tools/count_launches.py: 419 wp.launch calls a tick instead of 455,
-      the same 331 launched);
-    - the float32 Newton iteration cap (constants.WARP_SOLVER_ITERATIONS says why); hits are
-      counted per world in d.overflow (``solver_cap_hits``), not printed from the kernel;
-    - the box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
-      convex CCD path to the primitive box-box collider when NATIVECCD is disabled."""
-    if box_box not in ("primitive", "ccd"):
-        raise ConfigError(f"backend warp: box_box expected 'primitive' or 'ccd'; found {box_box!r}")
-    m.opt.iterations = iterations
-    m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_SENSOR)   # none are read
-    m.opt.warn_overflow = int(m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
-    if box_box == "primitive":
-        m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
-
-
-def world_model_fields(shared: mujoco.MjModel, scene_model: mujoco.MjModel, w: WorldSpec,
-                       mass_scale: float = 1.0) -> dict[str, np.ndarray]:
-    """The BATCHED_FIELDS of one world: its scene's stripped model with the perturbation applied
-    exactly as the CPU backend applies it (:func:`guidefetch.sim.model.apply_world_model`)."""
-    import copy
-
-    m = copy.deepcopy(scene_model)
-    apply_world_model(m, w.perturbation, mass_scale)
-    out = {}
-    for f in BATCHED_FIELDS:
-        v = np.array(getattr(m, f), dtype=np.float64)
-        if f == "geom_aabb":
-            v = v.reshape(-1, 2, 3)
-        out[f] = v
-    return out
-
-
-def static_geom_poses(shared: mujoco.MjModel, geom_pos: np.ndarray, geom_quat: np.ndarray,
-                      qpos: np.ndarray, mocap_pos: np.ndarray, mocap_quat: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-world ``geom_xpos`` ``(nworld, ngeom, 3)`` and ``geom_xmat`` ``(nworld, ngeom, 3, 3)``
-    by C MuJoCo kinematics of the shared model with each world's own (batched) geom_pos/geom_quat.
-
-    Why: mujoco_warp treats geoms welded to the world (the pickup support) as static and never
-    recomputes their global pose in the step; ``make_data`` fills it once from the host model, so
-    without this every world would collide with the *shared* model's support (home's), whatever
-    its batched geom_pos says."""
-    import copy
-
-    m = copy.deepcopy(shared)
-    d = mujoco.MjData(m)
-    n = geom_pos.shape[0]
-    xpos = np.zeros((n, m.ngeom, 3))
-    xmat = np.zeros((n, m.ngeom, 3, 3))
-    for i in range(n):                          # setup only
-        m.geom_pos[:], m.geom_quat[:] = geom_pos[i], geom_quat[i]
-        d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = qpos[i], mocap_pos[i], mocap_quat[i]
-        mujoco.mj_kinematics(m, d)
-        xpos[i], xmat[i] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
-    return xpos, xmat
-
-
-def static_geom_mask(m: mujoco.MjModel) -> np.ndarray:
-    """Geoms whose pose mujoco_warp computes only in make_data (welded to the world, not under a
-    mocap root): the same test as mujoco_warp's ``_geom_local_to_global``."""
-    b = m.geom_bodyid
-    return (m.body_weldid[b] == 0) & (m.body_mocapid[m.body_rootid[b]] == -1)
 
 
 class WarpBackend:
@@ -263,7 +101,7 @@ class WarpBackend:
         self.nsub = int(self.cfg.control_substeps)
         self.dt_s = C.TIMESTEP_S
         self.jacobian = jacobian or C.WARP_JACOBIAN
-        self.mjm, scene_models = shared_mission_model({w.scene for w in worlds}, self.jacobian)
+        self.mjm, scene_models = WM.shared_mission_model({w.scene for w in worlds}, self.jacobian)
         mjm = self.mjm
         if abs(mjm.opt.timestep - self.dt_s) > 1e-12:
             raise ConfigError(f"backend warp: model timestep {mjm.opt.timestep} != TIMESTEP_S {self.dt_s}")
@@ -286,20 +124,20 @@ class WarpBackend:
         self.grasp_cfg, self.alignment, self.jaw_open_rad = ms.grasp_cfg, ms.alignment, ms.jaw_open_rad
         self.exec_cfg: dict | None = None
 
-        # --- model with batched per-world fields --------------------------------------------------
+        # --- model with batched per-world fields (warp_model) --------------------------------------
         scale = float(getattr(self.cfg, "fault_object_mass_scale", 1.0))
-        per_world = [world_model_fields(mjm, scene_models[w.scene], w, scale) for w in worlds]
-        self.model_fields = {f: np.stack([p[f] for p in per_world]) for f in BATCHED_FIELDS}
+        per_world = [WM.world_model_fields(mjm, scene_models[w.scene], w, scale) for w in worlds]
+        self.model_fields = {f: np.stack([p[f] for p in per_world]) for f in WM.BATCHED_FIELDS}
         with wp.ScopedDevice(dev):
-            self.m = mjw.put_model(mjm, batch_sizes={f: n for f in BATCHED_FIELDS})
-            for f in BATCHED_FIELDS:
+            self.m = mjw.put_model(mjm, batch_sizes={f: n for f in WM.BATCHED_FIELDS})
+            for f in WM.BATCHED_FIELDS:
                 getattr(self.m, f).assign(self.model_fields[f].astype(np.float32))
             self.solver_iterations = int(solver_iterations or C.WARP_SOLVER_ITERATIONS)
             self.box_box = box_box or C.WARP_BOX_BOX
             self.park_dz_m = float(C.WARP_PARK_DZ_M if park_dz_m is None else park_dz_m)
             if self.park_dz_m < 0.0:
                 raise ConfigError(f"backend warp: park_dz_m expected >= 0 (0 = no parking); found {self.park_dz_m}")
-            set_device_options(self.m, mjw, self.solver_iterations, self.box_box)
+            WM.set_device_options(self.m, mjw, self.solver_iterations, self.box_box)
             self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
             self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
             self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
@@ -345,8 +183,8 @@ class WarpBackend:
             self.d.mocap_pos.assign(self.mocap_pos0.astype(np.float32))
             self.d.mocap_quat.assign(self.mocap_quat0.astype(np.float32))
             # world-static geoms (the scene's pickup support): their global pose per world
-            xpos, xmat = static_geom_poses(mjm, self.model_fields["geom_pos"], self.model_fields["geom_quat"],
-                                           self.qpos0, self.mocap_pos0, self.mocap_quat0)
+            xpos, xmat = WM.static_geom_poses(mjm, self.model_fields["geom_pos"], self.model_fields["geom_quat"],
+                                              self.qpos0, self.mocap_pos0, self.mocap_quat0)
             self.geom_xpos0, self.geom_xmat0 = xpos, xmat
             self.d.geom_xpos.assign(xpos.astype(np.float32))
             self.d.geom_xmat.assign(xmat.astype(np.float32))
@@ -370,20 +208,15 @@ class WarpBackend:
         self.arm_act = A(ix.arm_act.astype(np.int32), i32)
         self.jaw_act = int(ix.gripper_act)
         self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
-        mjm, B, S, G = self.mjm, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_GEOM
-        kid = [ix.obj_body, name_id(mjm, S, "fetcher_ee"), name_id(mjm, S, "object_grasp_ref"),
-               name_id(mjm, B, "guider_root"), name_id(mjm, B, "fetcher_root"),
-               name_id(mjm, B, "fetcher_gripper_stator"), name_id(mjm, B, "fetcher_gripper_mover")]
+        kid = [ix.obj_body, ix.ee_site, ix.grasp_ref_site, ix.root_body["guider"], ix.root_body["fetcher"],
+               *ix.gripper_body]
         assert len(kid) == WK.NKID
         self.kid = A(np.array(kid, np.int32), i32)
         self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
         from mujoco_warp._src.types import ContactType
 
         self._constraint_bit = int(ContactType.CONSTRAINT)
-        sep_g = [name_id(mjm, G, g) for g in SEPARATION_GEOMS]
-        types = [int(mjm.geom_type[g]) for g in sep_g]
-        if types != [int(mujoco.mjtGeom.mjGEOM_BOX)] * 2:
-            raise ConfigError(f"backend warp: separation expects box geoms {SEPARATION_GEOMS}; found types {types}")
+        sep_g = WM.separation_geoms(self.mjm)
         self.sep_geom = A(np.array(sep_g, np.int32), i32)
         self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
         xy0 = np.stack([ms.start_xy[r] for r in ROBOTS], 1) + self.offset_xy
