@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from guidefetch.errors import BackendUnavailable
+from guidefetch.vocab import Mode
 
 
 def _has(mod: str) -> bool:
@@ -281,12 +282,12 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
     tr.xy[:], tr.yaw[:] = stop + tr.offset_xy, syaw
     n, F, tick_s = len(ws), cb.fields, wb.dt_s * wb.nsub
     out = {"cpu": [], "warp": []}
-    phase_ticks = {m: int(round(gates[k] / tick_s)) for m, k in ((K.STAGE, "stage_s"), (K.APPROACH, "approach_s"),
-                                                                  (K.LIFT, "lift_s"))}
-    for mode, nt in ((K.STAGE, phase_ticks[K.STAGE]), (K.APPROACH, phase_ticks[K.APPROACH]), (K.CLOSE, 30),
-                     (K.LIFT, phase_ticks[K.LIFT])):
+    phase_ticks = {m: int(round(gates[k] / tick_s)) for m, k in ((Mode.STAGE, "stage_s"), (Mode.APPROACH, "approach_s"),
+                                                                  (Mode.LIFT, "lift_s"))}
+    for mode, nt in ((Mode.STAGE, phase_ticks[Mode.STAGE]), (Mode.APPROACH, phase_ticks[Mode.APPROACH]), (Mode.CLOSE, 30),
+                     (Mode.LIFT, phase_ticks[Mode.LIFT])):
         for k in range(nt):
-            cmd = {"mode": np.tile(np.array([[K.IDLE, mode]], np.int32), (n, 1)),
+            cmd = {"mode": np.tile(np.array([[Mode.IDLE, mode]], np.int32), (n, 1)),
                    "route": np.full((n, 2), -1, np.int32),
                    "mode_elapsed_s": np.tile([[0.0, k * tick_s]], (n, 1)), "active": np.ones(n, bool),
                    "sync_object": np.zeros(n, bool)}
@@ -297,7 +298,7 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
 
     assert (cb.alignment.ik_err[:, K_GRASP, 0] < 1e-3).all(), cb.alignment.ik_err
     snap = {k: np.concatenate(v, 1) for k, v in out.items()}          # (n, ticks*nsub, 23)
-    lift = slice(-phase_ticks[K.LIFT] * wb.nsub, None)
+    lift = slice(-phase_ticks[Mode.LIFT] * wb.nsub, None)
     for name, r in snap.items():
         both = (r[:, lift, F["stator_contact"]] > 0) & (r[:, lift, F["jaw_contact"]] > 0)
         for i, s in enumerate(MIXED):
@@ -353,7 +354,7 @@ def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
     out: dict[str, list] = {"warp": [], "cpu": []}
     qpos = []
     for t in range(30):
-        cmd = {"mode": np.tile(np.array([[K.NAVIGATE, K.CARRY]], np.int32), (2, 1)),
+        cmd = {"mode": np.tile(np.array([[Mode.NAVIGATE, Mode.CARRY]], np.int32), (2, 1)),
                "route": np.zeros((2, 2), np.int32), "mode_elapsed_s": np.full((2, 2), t * wb.dt_s * wb.nsub),
                "active": np.array([True, t < 20]), "sync_object": np.array([t >= 3, t >= 5])}
         out["warp"].append(wb.tick(cmd).copy())
@@ -385,7 +386,7 @@ def test_event_stepped_rows_match_the_cpu_backend():
         adv = np.array([True, not 12 <= t < 16])
         phys = np.array([t < 5 or 15 <= t < 20, t >= 10])
         el = n_adv * wb.dt_s * wb.nsub
-        cmd = {"mode": np.tile(np.array([[K.NAVIGATE, K.CARRY]], np.int32), (2, 1)),
+        cmd = {"mode": np.tile(np.array([[Mode.NAVIGATE, Mode.CARRY]], np.int32), (2, 1)),
                "route": np.zeros((2, 2), np.int32), "mode_elapsed_s": np.stack([el, el], 1),
                "active": np.array([True, True]), "sync_object": np.array([t >= 3, t >= 5])}
         w, c = wb.tick(cmd, adv, phys).copy(), cb.tick(cmd, adv, phys).copy()
@@ -419,7 +420,7 @@ def test_finished_world_is_parked_out_of_contact_and_nothing_observable_changes(
         wb.stabilize()
         rows[dz], contacts[dz], cup_z[dz] = [], [], []
         for t in range(8):
-            cmd = {"mode": np.tile(np.array([[K.NAVIGATE, K.NAVIGATE]], np.int32), (2, 1)),
+            cmd = {"mode": np.tile(np.array([[Mode.NAVIGATE, Mode.NAVIGATE]], np.int32), (2, 1)),
                    "route": np.zeros((2, 2), np.int32), "mode_elapsed_s": np.full((2, 2), t * wb.dt_s * wb.nsub),
                    "active": np.array([True, t < 4]), "sync_object": np.array([False, False])}
             rows[dz].append(wb.tick(cmd).copy())
@@ -453,8 +454,8 @@ def test_control_kernel_matches_numpy_controllers():
     from guidefetch.sim import controllers as K
     from guidefetch.sim import warp_kernels as WK
     from guidefetch.sim.model import ModelIndex
-    from guidefetch.sim.warp_model import shared_mission_model
     from guidefetch.sim.registry import scene_geometry
+    from guidefetch.sim.warp_model import shared_mission_model
 
     wp.config.quiet = True
     dev = "cpu"
@@ -475,16 +476,18 @@ def test_control_kernel_matches_numpy_controllers():
                               cfg.gait_thigh_amp_rad, cfg.gait_calf_amp_rad) for r in off}
     for g in gait.values():
         g.LEG_PHASE = ix.leg_phase
-    keys = rng.normal(size=(n, WK.NKEY, 6))
+    keys = rng.normal(size=(n, K.NKEY, 6))
     gates = {"stage_s": 1.5, "approach_s": 2.0, "lift_s": 1.5}
 
     A = lambda x, t=wp.float64: wp.array(np.ascontiguousarray(x), dtype=t, device=dev)  # noqa: E731
-    par = np.zeros(WK.NPAR)
-    par[[WK.P_SPEED0, WK.P_SPEED1, WK.P_BLEND, WK.P_YAWRATE, WK.P_TURNTOL, WK.P_DT, WK.P_ROOTZ0, WK.P_ROOTZ1]] = [
-        0.22, 0.22, cfg.turn_blend_m, cfg.yaw_rate_rps, 0.05, dt, 0.3, 0.5]
-    par[[WK.P_STRIDE, WK.P_THIGH_AMP, WK.P_CALF_AMP, WK.P_STAGE_S, WK.P_APPROACH_S, WK.P_LIFT_S, WK.P_CLOSE_S,
-         WK.P_JAW_OPEN, WK.P_JAW_CLOSED]] = [cfg.gait_stride_m, cfg.gait_thigh_amp_rad, cfg.gait_calf_amp_rad, 1.5, 2.0,
-                                             1.5, 0.6, -0.2167, 0.0]
+    par = WK.ControlParams()
+    par.dt, par.speed, par.root_z = dt, wp.vec2d(0.22, 0.22), wp.vec2d(0.3, 0.5)
+    par.turn_blend, par.yaw_rate, par.turn_tol = cfg.turn_blend_m, cfg.yaw_rate_rps, 0.05
+    par.stride, par.thigh_amp, par.calf_amp = cfg.gait_stride_m, cfg.gait_thigh_amp_rad, cfg.gait_calf_amp_rad
+    par.stage_s, par.approach_s, par.lift_s, par.close_s = 1.5, 2.0, 1.5, 0.6
+    par.jaw_open, par.jaw_closed = -0.2167, 0.0
+    ids = WK.ModelIds()
+    ids.jaw_act = wp.int32(ix.gripper_act)
     st = dict(t_route=A(np.full((n, 2), -1, np.int32), wp.int32), t_s=A(np.zeros((n, 2))),
               t_xy=A(np.stack([start["guider"] + off["guider"], start["fetcher"] + off["fetcher"]], 1)),
               t_yaw=A(np.stack([syaw["guider"], syaw["fetcher"]], 1)), travelled=A(np.zeros((n, 2))),
@@ -493,18 +496,21 @@ def test_control_kernel_matches_numpy_controllers():
     mocap_seq, progress = A(np.zeros((n, ns, 14))), A(np.zeros((n, ns, 2)))
     snap = A(np.zeros((n, ns, 23)))
     qpos = wp.zeros((n, shared.nq), dtype=wp.float32, device=dev)
-    fixed = [A(par), A(table.waypoints), A(table.cum_m), A(table.count.astype(np.int32), wp.int32),
+    model = [par, ids, ns, A(table.waypoints), A(table.cum_m), A(table.count.astype(np.int32), wp.int32),
              A(np.nan_to_num(table.length_m)), A(np.stack([off["guider"], off["fetcher"]], 1)),
              A(np.array([[stand[r][j] for j in ("hip", "thigh", "calf")] for r in ("guider", "fetcher")])),
              A(ix.leg_phase), A(np.stack([ix.leg_act["guider"], ix.leg_act["fetcher"]]).astype(np.int32), wp.int32),
-             A(ix.arm_act.astype(np.int32), wp.int32), int(ix.gripper_act), A(keys), snap, ns]
+             A(ix.arm_act.astype(np.int32), wp.int32)]
     sync_st = [A(np.zeros(n, np.int32), wp.int32), A(np.zeros((n, 3))), A(np.zeros((n, 4))),
-               A(np.ones(n, np.int32), wp.int32), wp.zeros((n, shared.nq), dtype=wp.float32, device=dev), qpos]
+               A(np.ones(n, np.int32), wp.int32), wp.zeros((n, shared.nq), dtype=wp.float32, device=dev)]
+    arm_key = A(keys)
+    cmd = wp.zeros(n, dtype=WK.Command, device=dev)
+    rows = cmd.numpy()                   # a view of the command rows (warp's CPU device)
 
     # a schedule of modes exercising every branch: route moves (incl. reversal turns), arm phases
-    plan = ([(K.MOVE, 3, K.NAVIGATE, 0, K.MOVE)] * 120 + [(K.STAGE, -1, K.IDLE, -1, K.STAGE)] * 30 +
-            [(K.APPROACH, -1, K.IDLE, -1, K.APPROACH)] * 30 + [(K.CLOSE, -1, K.IDLE, -1, K.CLOSE)] * 10 +
-            [(K.LIFT, -1, K.IDLE, -1, K.LIFT)] * 20 + [(K.CARRY, 4, K.NAVIGATE, 0, K.CARRY)] * 120)
+    plan = ([(Mode.MOVE, 3, Mode.NAVIGATE, 0, Mode.MOVE)] * 120 + [(Mode.STAGE, -1, Mode.IDLE, -1, Mode.STAGE)] * 30 +
+            [(Mode.APPROACH, -1, Mode.IDLE, -1, Mode.APPROACH)] * 30 + [(Mode.CLOSE, -1, Mode.IDLE, -1, Mode.CLOSE)] * 10 +
+            [(Mode.LIFT, -1, Mode.IDLE, -1, Mode.LIFT)] * 20 + [(Mode.CARRY, 4, Mode.NAVIGATE, 0, Mode.CARRY)] * 120)
     elapsed = 0.0
     prev = None
     moved = np.zeros(n, bool)
@@ -514,11 +520,10 @@ def test_control_kernel_matches_numpy_controllers():
         mode = np.array([[gmode, fmode]] * n, np.int32)
         route = np.array([[groute, froute]] * n, np.int32)
         el = np.full((n, 2), elapsed)
-        cmd = np.zeros((n, WK.NCMD))
-        cmd[:, 0:2], cmd[:, 2:4], cmd[:, 4:6] = mode, route, el
-        cmd[:, WK.CMD_ACTIVE] = cmd[:, WK.CMD_PHYS] = 1.0
-        wp.launch(WK.control_tick, dim=(n, 2), inputs=[A(cmd)] + fixed + list(st.values()) + sync_st +
-                  [mocap_seq, progress, ctrl], device=dev)
+        rows["mode"], rows["route"], rows["elapsed"] = mode, route, el
+        rows["active"] = rows["phys"] = True
+        wp.launch(WK.control_tick, dim=(n, 2), inputs=[*model, qpos, cmd, arm_key, snap, ctrl,
+                                                       *st.values(), *sync_st, mocap_seq, progress], device=dev)
         for r, k in (("guider", 0), ("fetcher", 1)):
             before = tr[r].xy.copy()
             xy, yaw, prog = tr[r].advance(mode[:, k], route[:, k], ns, dt)

@@ -10,17 +10,20 @@ start (routes, start poses and offsets, parked guiders, standing pose, grasp ali
 
 One control tick (``tick``)::
 
-    host: pack executor commands -> pinned (nworld, NCMD) float64; launch the tick graph; synchronize
+    host: pack executor commands -> pinned (nworld,) warp_kernels.Command; launch the tick graph; synchronize
     graph: H2D commands, control_tick (transport, gait, arm, sync capture)
            nsub x [substep_begin (snapshot row k-1 | mocap of k, frozen hold), mjw.step, pad_contacts]
            tick_finish (last snapshot row, object sync, frozen rows, anchors), advance_clock,
            D2H snapshot (nworld, nsub, NFIELD) float64 -> pinned numpy view -> executor
 
-The device model carries no sensors (``warp_model.strip_visual``): the snapshot rows read what the
-CPU backend's sensors read from the step's kinematics and contacts, and compute the separation.
+The kernels take the controllers' constants as a :class:`~guidefetch.sim.warp_kernels.ControlParams`
+and the model's indices as a :class:`~guidefetch.sim.warp_kernels.ModelIds` (both by value, held by
+the captured graphs), the commands as the ``Command`` array the one H2D copy fills. The device
+model carries no sensors (``warp_model.strip_visual``): the snapshot rows read what the CPU
+backend's sensors read from the step's kinematics and contacts, and compute the separation.
 
-Event stepping (``sim/stepping.py``) marks per tick which worlds advance (``CMD_ACTIVE``) and
-which of those the physics steps (``CMD_PHYS``); the others get rigid rows from their anchors
+Event stepping (``sim/stepping.py``) marks per tick which worlds advance (``Command.active``) and
+which of those the physics steps (``Command.phys``); the others get rigid rows from their anchors
 (``_rigid_row``), and a tick that steps no world launches the graph captured without the physics
 steps. Worlds the physics does not step are held as finished worlds are (below) and resume from
 the positions, velocities and warm start they were frozen with; each world keeps its own clock.
@@ -42,6 +45,7 @@ from __future__ import annotations
 
 import os
 import time
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -52,7 +56,10 @@ from guidefetch.sim import controllers as K
 from guidefetch.sim import warp_model as WM
 from guidefetch.sim.backend import WorldSpec
 from guidefetch.sim.model import SEPARATION_CUTOFF_M, MissionStart, ModelIndex, mission_start
-from guidefetch.vocab import ROBOTS
+from guidefetch.vocab import NFIELD, ROBOTS, SNAPSHOT_FIELDS
+
+if TYPE_CHECKING:      # warp is imported in the constructor (module docstring)
+    from guidefetch.sim.warp_kernels import ControlParams, ModelIds
 
 
 def _import_warp(device: str | None):
@@ -106,21 +113,13 @@ class WarpBackend:
         if abs(mjm.opt.timestep - self.dt_s) > 1e-12:
             raise ConfigError(f"backend warp: model timestep {mjm.opt.timestep} != TIMESTEP_S {self.dt_s}")
         self.ix = ModelIndex(mjm)
-        from guidefetch import _core
-
-        self.fields = {f: i for i, f in enumerate(_core.SNAPSHOT_FIELDS)}
-        self.nfield = len(self.fields)
-        self._check_field_layout()
+        self.fields = {f: i for i, f in enumerate(SNAPSHOT_FIELDS)}
+        self.nfield = NFIELD
 
         # --- routes, starts, grasp alignment (model.mission_start: as the CPU backend) -------------
         ms = mission_start(self.worlds)
         self.geoms, self.routes, self.parked, self.root_z = ms.geoms, ms.routes, ms.parked, ms.root_z
         self.offset_xy = np.stack([ms.offset_xy[r] for r in ROBOTS], 1)             # (n, 2 robots, 2)
-        from guidefetch.sim import grasp as G_
-
-        if (WK.K_STOW, WK.K_STAGE, WK.K_PREGRASP, WK.K_GRASP, WK.K_LIFT, WK.NKEY) != (
-                G_.K_STOW, G_.K_STAGE, G_.K_PREGRASP, G_.K_GRASP, G_.K_LIFT, G_.NKEY):
-            raise ConfigError("backend warp: warp_kernels' keyframe slots differ from sim/controllers.py's")
         self.grasp_cfg, self.alignment, self.jaw_open_rad = ms.grasp_cfg, ms.alignment, ms.jaw_open_rad
         self.exec_cfg: dict | None = None
 
@@ -151,16 +150,6 @@ class WarpBackend:
         self.compile_s: float | None = None       # first graph capture / first launch (kernel compile), set lazily
 
     # -- setup ------------------------------------------------------------------------------------
-    def _check_field_layout(self) -> None:
-        WK = self.WK
-        want = {"time_s": WK.F_TIME, "guider_x": WK.F_GX, "guider_y": WK.F_GY, "fetcher_x": WK.F_FX,
-                "fetcher_y": WK.F_FY, "guider_route_progress": WK.F_GPROG, "fetcher_route_progress": WK.F_FPROG,
-                "stator_contact": WK.F_STATOR, "jaw_contact": WK.F_JAW, "object_x": WK.F_OBJ,
-                "object_qw": WK.F_OBJQ, "separation_m": WK.F_SEP, "ee_x": WK.F_EE, "grasp_ref_x": WK.F_REF}
-        bad = {k: (v, self.fields.get(k)) for k, v in want.items() if self.fields.get(k) != v}
-        if bad or self.nfield != 23:
-            raise ConfigError(f"backend warp: snapshot layout (column: kernel, _core) mismatch {bad}; nfield {self.nfield}")
-
     def _initial_state(self) -> None:
         """Per-world initial state by the CPU path (world.reset_mission_data) on the shared model."""
         from guidefetch.sim.world import reset_mission_data
@@ -189,6 +178,20 @@ class WarpBackend:
             self.d.geom_xpos.assign(xpos.astype(np.float32))
             self.d.geom_xmat.assign(xmat.astype(np.float32))
 
+    def _model_ids(self, sep_geom: list[int]) -> ModelIds:
+        """The kernels' :class:`~guidefetch.sim.warp_kernels.ModelIds`, from :class:`ModelIndex`."""
+        wp, ix = self.wp, self.ix
+        ids = self.WK.ModelIds()
+        i32 = wp.int32
+        ids.obj_body, ids.obj_qadr, ids.obj_dadr = i32(ix.obj_body), i32(ix.obj_qadr), i32(ix.obj_dadr)
+        ids.ee_site, ids.grasp_ref_site = i32(ix.ee_site), i32(ix.grasp_ref_site)
+        ids.root_body = wp.vec2i(*(ix.root_body[r] for r in ROBOTS))
+        ids.root_mocap = wp.vec2i(*(ix.mocap[r] for r in ROBOTS))
+        ids.pad_body = wp.vec2i(*ix.gripper_body)
+        ids.jaw_act = i32(ix.gripper_act)
+        ids.sep_geom = wp.vec2i(*sep_geom)
+        return ids
+
     def _alloc(self, ms: MissionStart) -> None:
         wp, n, ns, ix, WK = self.wp, self.nworld, self.nsub, self.ix, self.WK
         dev = self.device
@@ -197,6 +200,7 @@ class WarpBackend:
         def A(x, dt=f64):
             return wp.array(np.ascontiguousarray(x), dtype=dt, device=dev)
 
+        # setup-time constants (the kernels' "Model" arguments)
         self.wpts = A(self.routes.waypoints)
         self.cum = A(self.routes.cum_m)
         self.count = A(self.routes.count.astype(np.int32), i32)
@@ -206,19 +210,15 @@ class WarpBackend:
         self.leg_phase = A(ix.leg_phase)
         self.leg_act = A(np.stack([ix.leg_act[r] for r in ROBOTS]).astype(np.int32), i32)
         self.arm_act = A(ix.arm_act.astype(np.int32), i32)
-        self.jaw_act = int(ix.gripper_act)
-        self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
-        kid = [ix.obj_body, ix.ee_site, ix.grasp_ref_site, ix.root_body["guider"], ix.root_body["fetcher"],
-               *ix.gripper_body]
-        assert len(kid) == WK.NKID
-        self.kid = A(np.array(kid, np.int32), i32)
-        self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
-        from mujoco_warp._src.types import ContactType
+        sep_g = WM.separation_geoms(self.mjm)
+        self.ids = self._model_ids(sep_g)
+        self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
+        self.par = WK.ControlParams()               # filled by set_executor_config
+        from mujoco_warp._src.types import ContactType    # not exported by mujoco_warp
 
         self._constraint_bit = int(ContactType.CONSTRAINT)
-        sep_g = WM.separation_geoms(self.mjm)
-        self.sep_geom = A(np.array(sep_g, np.int32), i32)
-        self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
+        # controller, sync and snapshot state
+        self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
         xy0 = np.stack([ms.start_xy[r] for r in ROBOTS], 1) + self.offset_xy
         self.t_route = A(np.full((n, 2), -1, np.int32), i32)
         self.t_s = A(np.zeros((n, 2)))
@@ -240,11 +240,12 @@ class WarpBackend:
         self.anchor_yaw = A(np.zeros(n))
         self.arm_key = A(self.alignment.keys)
         self.snap_dev = A(np.zeros((n, ns, self.nfield)))
-        self.cmd_dev = A(np.zeros((n, WK.NCMD)))
+        # the tick's commands: one H2D copy of (nworld,) Command from pinned host memory
+        self.cmd_dev = wp.zeros(n, dtype=WK.Command, device=dev)
         pinned = dev.startswith("cuda")
-        self.cmd_host = wp.zeros((n, WK.NCMD), dtype=f64, device="cpu", pinned=pinned)
+        self.cmd_host = wp.zeros(n, dtype=WK.Command, device="cpu", pinned=pinned)
         self.snap_host = wp.zeros((n, ns, self.nfield), dtype=f64, device="cpu", pinned=pinned)
-        self._cmd_np = self.cmd_host.numpy()        # zero-copy views of the pinned buffers
+        self._cmd_np = self.cmd_host.numpy()        # zero-copy views of the pinned buffers (a structured array)
         self._snap_np = self.snap_host.numpy()
         # d.overflow (per-world bitmask) comes back with every snapshot: a buffer overflow means
         # dropped contacts or constraints, i.e. wrong physics, so it stops the run (tick)
@@ -257,37 +258,40 @@ class WarpBackend:
         # contacts live in ONE pool of nconmax x nworld shared by all worlds; mujoco_warp flags every
         # world when the pool overflows, so those flags name no culprit world
         self._overflow_pool = int(OT.BROADPHASE) | int(OT.NARROWPHASE)
-        self.par = A(np.zeros(WK.NPAR))
 
-    def _params(self) -> np.ndarray:
-        WK, cfg, g = self.WK, self.cfg, self.exec_cfg
+    def control_params(self) -> ControlParams:
+        """The kernels' :class:`~guidefetch.sim.warp_kernels.ControlParams` for the executor config
+        set by :meth:`set_executor_config`."""
+        wp, cfg, g = self.wp, self.cfg, self.exec_cfg
         if g is None:
             raise ConfigError("backend warp: set_executor_config(gates) must be called before stabilize()/tick()")
-        p = np.zeros(WK.NPAR)
-        p[WK.P_SPEED0] = 0.0 if getattr(cfg, "fault_guider_blocked", False) else cfg.guider_speed_mps
-        p[WK.P_SPEED1] = cfg.fetcher_speed_mps
-        p[WK.P_BLEND] = cfg.turn_blend_m
-        p[WK.P_YAWRATE] = cfg.yaw_rate_rps
-        p[WK.P_TURNTOL] = 0.05                      # RouteTransport default turn_tol_rad
-        p[WK.P_DT] = self.dt_s
-        p[WK.P_ROOTZ0], p[WK.P_ROOTZ1] = self.root_z["guider"], self.root_z["fetcher"]
-        p[WK.P_STRIDE] = cfg.gait_stride_m
-        p[WK.P_THIGH_AMP] = cfg.gait_thigh_amp_rad
-        p[WK.P_CALF_AMP] = cfg.gait_calf_amp_rad
-        p[WK.P_STAGE_S], p[WK.P_APPROACH_S], p[WK.P_LIFT_S] = g["stage_s"], g["approach_s"], g["lift_s"]
-        p[WK.P_CLOSE_S] = self.grasp_cfg.close_s
-        p[WK.P_JAW_OPEN] = self.jaw_open_rad
-        p[WK.P_JAW_CLOSED] = C.GRIPPER_RANGE_RAD[1]
-        p[WK.P_FAULT_OPEN] = float(bool(getattr(cfg, "fault_gripper_never_closes", False)))
-        p[WK.P_SEP_CUTOFF] = SEPARATION_CUTOFF_M
-        p[WK.P_PARK_DZ] = self.park_dz_m
-        p[WK.P_OBJ_QADR] = self.ix.obj_qadr
+        p = self.WK.ControlParams()
+        f64 = wp.float64
+        p.dt = f64(self.dt_s)
+        p.speed = wp.vec2d(0.0 if getattr(cfg, "fault_guider_blocked", False) else cfg.guider_speed_mps,
+                           cfg.fetcher_speed_mps)
+        p.root_z = wp.vec2d(*(self.root_z[r] for r in ROBOTS))
+        p.turn_blend = f64(cfg.turn_blend_m)
+        p.yaw_rate = f64(cfg.yaw_rate_rps)
+        p.turn_tol = f64(0.05)                      # RouteTransport default turn_tol_rad
+        p.stride = f64(cfg.gait_stride_m)
+        p.thigh_amp = f64(cfg.gait_thigh_amp_rad)
+        p.calf_amp = f64(cfg.gait_calf_amp_rad)
+        p.stage_s, p.approach_s, p.lift_s = f64(g["stage_s"]), f64(g["approach_s"]), f64(g["lift_s"])
+        p.close_s = f64(self.grasp_cfg.close_s)
+        p.jaw_open = f64(self.jaw_open_rad)
+        p.jaw_closed = f64(C.GRIPPER_RANGE_RAD[1])
+        p.fault_open = wp.bool(bool(getattr(cfg, "fault_gripper_never_closes", False)))
+        p.sep_cutoff = f64(SEPARATION_CUTOFF_M)
+        p.park_dz = f64(self.park_dz_m)
         return p
 
     def set_executor_config(self, gate_cfg: dict) -> None:
-        """Phase durations the controllers interpolate over (owned by the Rust gate config)."""
+        """Phase durations the controllers interpolate over (owned by the Rust gate config). The
+        tick graphs hold the parameters by value: any captured before are captured again."""
         self.exec_cfg = gate_cfg
-        self.par.assign(self._params())
+        self.par = self.control_params()
+        self._graph_tick = self._graph_kin = None
 
     def route_end_xy(self) -> np.ndarray:
         return self.routes.end_xy
@@ -306,38 +310,56 @@ class WarpBackend:
         wp, WK, d, n, ns = self.wp, self.WK, self.d, self.nworld, self.nsub
         wp.copy(self.cmd_dev, self.cmd_host)
         wp.launch(WK.control_tick, dim=(n, 2), inputs=[
-            self.cmd_dev, self.par, self.wpts, self.cum, self.count, self.length, self.offset, self.stand_q,
-            self.leg_phase, self.leg_act, self.arm_act, self.jaw_act, self.arm_key, self.snap_dev, ns,
+            # Model:
+            self.par, self.ids, ns, self.wpts, self.cum, self.count, self.length, self.offset, self.stand_q,
+            self.leg_phase, self.leg_act, self.arm_act,
+            # Data in:
+            d.qpos,
+            # In:
+            self.cmd_dev, self.arm_key, self.snap_dev,
+            # Data out:
+            d.ctrl,
+            # Out:
             self.t_route, self.t_s, self.t_xy, self.t_yaw, self.travelled, self.phase, self.was_sync,
-            self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
-            self.mocap_seq, self.progress, d.ctrl])
-        snap_in, contacts_in = self._snapshot_inputs(), self._contact_inputs()
+            self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, self.mocap_seq, self.progress])
+        model, kin = self._snapshot_model(), self._snapshot_kinematics()
+        contacts = self._contact_inputs()
         for k in range(ns):
-            wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
-                                                       self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
-                                                       *snap_in, self.was_active, self.frozen_qvel,
-                                                       self.frozen_qacc, d.qacc_warmstart, self.snap_dev])
+            wp.launch(WK.substep_begin, dim=n, inputs=[
+                *model,                                                     # Model
+                *kin,                                                       # Data in
+                k, self.cmd_dev, self.mocap_seq, self.progress, self.clock, self.anchor, self.anchor_yaw,
+                self.frozen_qpos, self.frozen_qvel, self.frozen_qacc,       # In
+                d.qpos, d.qvel, d.qacc_warmstart, d.mocap_pos, d.mocap_quat,  # Data out
+                self.pad, self.was_active, self.snap_dev])                  # Out
             if physics:
                 self.mjw.step(self.m, d)
-            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts_in)
-        wp.launch(WK.tick_finish, dim=n, inputs=[self.cmd_dev, *snap_in, self.t_yaw, self.sync_rel, self.sync_q,
-                                                 self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel,
-                                                 self.snap_dev, d.qacc_warmstart, self.frozen_qvel, self.frozen_qacc])
-        wp.launch(WK.advance_clock, dim=n, inputs=[self.cmd_dev, self.clock, self.par, ns])
+            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts)
+        wp.launch(WK.tick_finish, dim=n, inputs=[
+            self.par, self.ids, ns, self.sep_half,                          # Model
+            *kin, d.qacc_warmstart,                                         # Data in
+            self.cmd_dev, self.mocap_seq, self.progress, self.clock, self.t_yaw, self.sync_rel, self.sync_q,  # In
+            d.qpos, d.qvel,                                                 # Data out
+            self.pad, self.snap_dev, self.anchor, self.anchor_yaw, self.frozen_qvel, self.frozen_qacc])  # Out
+        wp.launch(WK.advance_clock, dim=n, inputs=[self.par, ns, self.cmd_dev, self.clock])
         wp.copy(self.snap_host, self.snap_dev)
         wp.copy(self.overflow_host, d.overflow)
 
-    def _snapshot_inputs(self) -> list:
-        """The arrays the snapshot-row kernels read (``_snapshot_row``'s arguments after ``cmd``)."""
+    def _snapshot_model(self) -> list:
+        """The snapshot-row kernels' ``# Model:`` arguments (``_snapshot_row``'s)."""
+        return [self.par, self.ids, self.sep_half]
+
+    def _snapshot_kinematics(self) -> list:
+        """The snapshot-row kernels' ``# Data in:`` arguments: the step's kinematics."""
         d = self.d
-        return [d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
-                self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw]
+        return [d.xpos, d.xquat, d.site_xpos, d.geom_xpos, d.geom_xmat]
 
     def _contact_inputs(self) -> list:
         """``pad_contacts``' arguments."""
         d = self.d
-        return [d.nacon, d.contact.geom, d.contact.worldid, d.contact.type, self.m.geom_bodyid, self.kid,
-                self._constraint_bit, self.pad]
+        return [self.ids, self.m.geom_bodyid, self._constraint_bit,
+                d.nacon, d.contact.geom, d.contact.worldid, d.contact.type,
+                self.pad]
 
     def _capture(self, fn):
         wp = self.wp
@@ -391,25 +413,30 @@ class WarpBackend:
         # every world's anchor row (stepping.rigid_rows): the settled state and its contacts
         d, WK = self.d, self.WK
         with wp.ScopedDevice(self.device):
-            settle = np.zeros((self.nworld, WK.NCMD))
-            settle[:, WK.CMD_ACTIVE] = settle[:, WK.CMD_PHYS] = 1.0
+            settle = wp.zeros(self.nworld, dtype=WK.Command, device="cpu")
+            rows = settle.numpy()
+            rows["active"] = rows["phys"] = True
+            settle_dev = wp.clone(settle, device=self.device)
             wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=self._contact_inputs())
             wp.launch(WK.settled_anchor, dim=self.nworld, inputs=[
-                *self._snapshot_inputs(), self.t_yaw, wp.array(settle, dtype=wp.float64), self.snap_dev, d.qvel,
-                d.qacc_warmstart, self.frozen_qvel, self.frozen_qacc])
+                *self._snapshot_model(),                                    # Model
+                *self._snapshot_kinematics(), d.qvel, d.qacc_warmstart,     # Data in
+                settle_dev, self.mocap_seq, self.progress, self.clock, self.t_yaw,  # In
+                self.pad, self.snap_dev, self.anchor, self.anchor_yaw, self.frozen_qvel, self.frozen_qacc])  # Out
             wp.synchronize_device(self.device)
 
     def _pack_commands(self, commands: dict[str, np.ndarray], adv: np.ndarray | None = None,
                        phys: np.ndarray | None = None) -> None:
-        c, WK = self._cmd_np, self.WK
+        """The executor's commands into the pinned ``Command`` rows the tick copies up."""
+        c = self._cmd_np
         adv = commands["active"] if adv is None else adv
         phys = adv if phys is None else phys
-        c[:, 0:2] = commands["mode"]
-        c[:, 2:4] = commands["route"]
-        c[:, 4:6] = commands["mode_elapsed_s"]
-        c[:, WK.CMD_ACTIVE] = adv
-        c[:, WK.CMD_SYNC] = commands["sync_object"]
-        c[:, WK.CMD_PHYS] = phys
+        c["mode"] = commands["mode"]
+        c["route"] = commands["route"]
+        c["elapsed"] = commands["mode_elapsed_s"]
+        c["active"] = adv
+        c["phys"] = phys
+        c["sync"] = commands["sync_object"]
 
     def _align(self, fetcher_mode: np.ndarray) -> None:
         """Registered-pose alignment of the worlds whose fetcher has just stopped (STAGE), on the
@@ -507,7 +534,7 @@ class WarpBackend:
         wp = self.wp
         out = wp.zeros(self.nworld, dtype=wp.float64, device=self.device)
         wp.launch(self.WK.separation_now, dim=self.nworld, device=self.device,
-                  inputs=[self.d.geom_xpos, self.d.geom_xmat, self.sep_geom, self.sep_half, self.par, out])
+                  inputs=[*self._snapshot_model(), self.d.geom_xpos, self.d.geom_xmat, out])
         return out.numpy()
 
     def solver_niter(self) -> np.ndarray:

@@ -4,8 +4,28 @@ except ``control_tick``, which has one per (world, robot).
 
 Imported only by :mod:`guidefetch.sim.backend_warp` after warp is known to be importable.
 Controller state is float64 (as on the CPU: route arc length accumulates ~60 000 increments of
-1.1 mm); physics state is mujoco_warp's float32. Every kernel reads the packed command row
-``cmd (nworld, NCMD)`` and does nothing for inactive worlds except the freeze kernel's hold.
+1.1 mm); physics state is mujoco_warp's float32.
+
+Vocabulary: executor mode codes (``M_*``) and snapshot columns (``F_*``) are compile-time constants
+made at import from :mod:`guidefetch.vocab` (itself built from ``guidefetch._core``); the arm
+keyframe slots (``K_*``) are ``sim/controllers.py``'s. Nothing here types a copy of them.
+
+Device ABI (structs; ``WarpBackend`` fills them):
+
+- :class:`Command`: one world's executor commands for one tick (``cmd_in``, ``(nworld,)``): modes,
+  routes and mode times per robot, and the tick's flags (``active``: the world advances;
+  ``phys``: ... and the physics steps it; ``sync``: the object is carried by the end effector).
+  The backend's one H2D copy a tick is this array.
+- :class:`ControlParams`: the controllers' constants (speeds, gait, phase durations, jaw law,
+  parking), float64; passed by value, so a captured graph holds them (``set_executor_config``
+  captures again).
+- :class:`ModelIds`: indices into the device model (bodies, sites, mocap ids, the cup's qpos and
+  dof addresses, the gripper actuator, the separation boxes), int32; by value.
+
+Kernel arguments are grouped as mujoco_warp groups them: ``# Model:`` (mujoco_warp Model fields and
+the backend's setup-time constants and tables), ``# Data in:`` / ``# Data out:`` (mujoco_warp Data
+fields read / written, ``_in`` / ``_out``), ``# In:`` / ``# Out:`` (the backend's own per-tick
+arrays read / written, ``_in`` / ``_out``; an array both read and written is ``_out``).
 
 Mirrored functions (keep in step with their CPU counterparts):
 
@@ -16,12 +36,18 @@ Mirrored functions (keep in step with their CPU counterparts):
                              and the first half of ``CpuBackend._sync`` (capture of the carried pose)
 - :func:`_tick_end`          the second half of ``CpuBackend._sync`` (object imposed on the end
                              effector, velocity zeroed) and the frozen-row repeat of inactive worlds
-
-- :func:`_snapshot_row`      ``CpuBackend.tick``'s snapshot rows. The device model has no sensors:
-                             the row reads the step's kinematics (``xpos``, ``xquat``,
-                             ``site_xpos``), the pad contacts flagged by :func:`pad_contacts`, and
-                             the separation computed by :func:`box_box_distance`
+- :func:`_snapshot_row`      ``CpuBackend._rows`` (the snapshot rows of ``CpuBackend.tick``). The
+                             device model has no sensors: the row reads the step's kinematics
+                             (``xpos``, ``xquat``, ``site_xpos``), the pad contacts flagged by
+                             :func:`pad_contacts`, and the separation computed by
+                             :func:`box_box_distance`
 - :func:`_rigid_row`         ``stepping.rigid_rows``: the rows of worlds advanced without physics
+- :func:`pad_contacts`       the CPU model's ``stator_contact`` / ``jaw_contact`` sensors (``found`` > 0)
+- :func:`separation`         the CPU model's ``separation`` distance sensor (:func:`box_box_distance`)
+- :func:`_apply_roots`       the mocap root poses of ``CpuBackend._control_block``; the hold (and
+                             parking) of worlds not stepped has no CPU counterpart: the CPU backend
+                             does not step them
+- :func:`advance_clock`      ``CpuBackend.tick``'s per-world clock (``time_w``)
 
 Launches per tick: ``control_tick``; per substep ``k`` ``substep_begin`` (snapshot row ``k - 1``,
 root poses of ``k``), the physics step and ``pad_contacts``; ``tick_finish`` (last row, object
@@ -34,39 +60,108 @@ import math
 
 import warp as wp
 
-# packed command row (one float64 H2D copy per tick): see WarpBackend._pack_commands
-# CMD_ACTIVE: the world advances this tick; CMD_PHYS: ... and the physics steps it (event stepping
-# leaves it out outside the manipulation window: rows are then rigid transforms of its anchor row)
-CMD_MODE0, CMD_MODE1, CMD_ROUTE0, CMD_ROUTE1, CMD_EL0, CMD_EL1, CMD_ACTIVE, CMD_SYNC, CMD_PHYS = range(9)
-NCMD = 9
+from guidefetch.sim.controllers import APPROACH_SEGMENTS as NSEG
+from guidefetch.sim.controllers import K_GRASP, K_LIFT, K_PREGRASP, K_STAGE, K_STOW
+from guidefetch.vocab import SNAPSHOT_FIELDS, Field, Mode
 
-# executor mode codes (docs/ARCHITECTURE.md)
-M_NAVIGATE, M_MOVE, M_STAGE, M_APPROACH, M_CLOSE, M_LIFT, M_HOLD, M_CARRY, M_DONE = 1, 2, 3, 4, 5, 6, 7, 8, 10
+# executor mode codes (guidefetch.vocab.Mode)
+M_NAVIGATE = wp.constant(int(Mode["NAVIGATE"]))
+M_MOVE = wp.constant(int(Mode["MOVE"]))
+M_STAGE = wp.constant(int(Mode["STAGE"]))
+M_APPROACH = wp.constant(int(Mode["APPROACH"]))
+M_CLOSE = wp.constant(int(Mode["CLOSE"]))
+M_LIFT = wp.constant(int(Mode["LIFT"]))
+M_HOLD = wp.constant(int(Mode["HOLD"]))
+M_CARRY = wp.constant(int(Mode["CARRY"]))
+M_DONE = wp.constant(int(Mode["DONE"]))
 
-# arm keyframe slots in ``arm_key (nworld, NKEY, 6)`` (controllers.K_*; asserted equal in backend_warp):
-# stow, stage, the approach line's NSEG + 1 points from pregrasp to grasp, lift
-NSEG = 4
-K_STOW, K_STAGE, K_PREGRASP = 0, 1, 2
+# snapshot columns (guidefetch.vocab.Field); a vector's components are consecutive columns
+F_TIME = wp.constant(int(Field["TIME_S"]))
+F_GX = wp.constant(int(Field["GUIDER_X"]))
+F_GY = wp.constant(int(Field["GUIDER_Y"]))
+F_FX = wp.constant(int(Field["FETCHER_X"]))
+F_FY = wp.constant(int(Field["FETCHER_Y"]))
+F_GPROG = wp.constant(int(Field["GUIDER_ROUTE_PROGRESS"]))
+F_FPROG = wp.constant(int(Field["FETCHER_ROUTE_PROGRESS"]))
+F_STATOR = wp.constant(int(Field["STATOR_CONTACT"]))
+F_JAW = wp.constant(int(Field["JAW_CONTACT"]))
+F_OBJ = wp.constant(int(Field["OBJECT"]))       # object_x, _y, _z
+F_OBJQ = wp.constant(int(Field["OBJECT_Q"]))    # object_qw, _qx, _qy, _qz
+F_SEP = wp.constant(int(Field["SEPARATION_M"]))
+F_EE = wp.constant(int(Field["EE"]))            # ee_x, _y, _z
+F_REF = wp.constant(int(Field["GRASP_REF"]))    # grasp_ref_x, _y, _z
+
+
+def _check_vector_columns() -> None:
+    """The kernels read a 3-vector (quaternion) as 3 (4) consecutive columns from its first."""
+    comps = {3: ("x", "y", "z"), 4: ("qw", "qx", "qy", "qz")}
+    for first, n in ((F_OBJ, 3), (F_OBJQ, 4), (F_EE, 3), (F_REF, 3)):
+        stem = SNAPSHOT_FIELDS[first].rsplit("_", 1)[0]
+        got = tuple(SNAPSHOT_FIELDS[first:first + n])
+        if got != tuple(f"{stem}_{c}" for c in comps[n]):
+            raise ImportError(f"warp_kernels: expected {n} consecutive snapshot columns {stem}_* from column "
+                              f"{first}; found {got}")
+
+
+_check_vector_columns()
+
+# arm keyframe slots in ``arm_key (nworld, NKEY, 6)``: controllers.K_* (stow, stage, the approach
+# line's NSEG + 1 points from pregrasp to grasp, lift)
 NSEG_F = wp.constant(wp.float64(NSEG))
-K_GRASP = K_PREGRASP + NSEG
-K_LIFT = K_GRASP + 1
-NKEY = K_LIFT + 1
 
-# controller parameters ``par`` (float64) -- WarpBackend._params writes them in this order
-(P_SPEED0, P_SPEED1, P_BLEND, P_YAWRATE, P_TURNTOL, P_DT, P_ROOTZ0, P_ROOTZ1, P_STRIDE, P_THIGH_AMP,
- P_CALF_AMP, P_STAGE_S, P_APPROACH_S, P_LIFT_S, P_CLOSE_S, P_JAW_OPEN, P_JAW_CLOSED, P_FAULT_OPEN,
- P_SEP_CUTOFF, P_PARK_DZ, P_OBJ_QADR) = range(21)
-NPAR = 21
 
-# snapshot columns (guidefetch._core.SNAPSHOT_FIELDS; asserted against it in backend_warp)
-F_TIME, F_GX, F_GY, F_FX, F_FY, F_GPROG, F_FPROG, F_STATOR, F_JAW = range(9)
-F_OBJ, F_OBJQ, F_SEP, F_EE, F_REF = 9, 12, 16, 17, 20
+@wp.struct
+class Command:
+    """One world's executor commands for one tick (``WarpBackend._pack_commands`` packs them; the
+    tick's one H2D copy is the ``(nworld,)`` array of them). Per robot: guider, fetcher."""
 
-# model ids ``kid`` (int32) read by the snapshot kernels -- WarpBackend writes them in this order:
-# the cup body (xbody: object_pos/quat; the contact sensors' body2), the end-effector and
-# grasp-reference sites, the two root bodies, the gripper's two sides (the stator and mover bodies)
-KID_OBJ, KID_EE, KID_REF, KID_GROOT, KID_FROOT, KID_STATOR, KID_JAW = range(7)
-NKID = 7
+    mode: wp.vec2i           # executor mode code (guidefetch.vocab.Mode)
+    route: wp.vec2i          # route id (guidefetch.vocab.ROUTES), -1 none
+    elapsed: wp.vec2d        # time spent in the current mode (s)
+    active: wp.bool          # the world advances this tick
+    phys: wp.bool            # ... and the physics steps it (event stepping leaves it out outside the
+                             # manipulation window: its rows are then rigid transforms of its anchor row)
+    sync: wp.bool            # the object is carried by the end effector (the hold gate passed)
+
+
+@wp.struct
+class ControlParams:
+    """The controllers' constants (``WarpBackend.control_params``), float64 as on the CPU."""
+
+    dt: wp.float64           # physics timestep (s)
+    speed: wp.vec2d          # route speed per robot (m/s; 0 for the blocked-guider fault)
+    root_z: wp.vec2d         # mocap root height per robot (m)
+    turn_blend: wp.float64   # heading blend distance around a waypoint (m)
+    yaw_rate: wp.float64     # turning rate (rad/s)
+    turn_tol: wp.float64     # heading error above which a robot turns in place (rad)
+    stride: wp.float64       # gait stride (m per phase cycle)
+    thigh_amp: wp.float64    # gait amplitudes (rad)
+    calf_amp: wp.float64
+    stage_s: wp.float64      # phase durations the arm interpolates over (the executor's gate config)
+    approach_s: wp.float64
+    lift_s: wp.float64
+    close_s: wp.float64      # jaw closing time (grasp.GraspConfig)
+    jaw_open: wp.float64     # jaw targets (rad)
+    jaw_closed: wp.float64
+    fault_open: wp.bool      # fault: the gripper never closes
+    sep_cutoff: wp.float64   # separation cutoff (m), as the CPU sensor's
+    park_dz: wp.float64      # parking height of worlds not stepped (m; 0: not parked)
+
+
+@wp.struct
+class ModelIds:
+    """Indices into the device model (``WarpBackend`` takes them from ``model.ModelIndex``)."""
+
+    obj_body: wp.int32       # the cup body (object pose; the pad contacts' other body)
+    obj_qadr: wp.int32       # the cup's free joint: qpos address (7 values)
+    obj_dadr: wp.int32       # ... and dof address (6)
+    ee_site: wp.int32        # the end-effector site
+    grasp_ref_site: wp.int32  # the cup's grasp reference site
+    root_body: wp.vec2i      # the robots' root bodies (guider, fetcher)
+    root_mocap: wp.vec2i     # ... and their mocap ids
+    pad_body: wp.vec2i       # the gripper's two sides: stator, mover
+    jaw_act: wp.int32        # the gripper actuator
+    sep_geom: wp.vec2i       # the separation's boxes: the cup base, the pickup support
 
 
 @wp.func
@@ -82,25 +177,34 @@ def smooth01(u: wp.float64) -> wp.float64:
 
 
 @wp.func
-def route_sample(wpts: wp.array4d[wp.float64], cum: wp.array3d[wp.float64],
-                 count: wp.array2d[wp.int32], length: wp.array2d[wp.float64],
-                 w: int, r: int, s_in: wp.float64, blend: wp.float64) -> wp.vec3d:
+def route_sample(
+    # Model:
+    route_wpts: wp.array4d[wp.float64],
+    route_cum: wp.array3d[wp.float64],
+    route_count: wp.array2d[wp.int32],
+    route_length: wp.array2d[wp.float64],
+    # In:
+    w: int,
+    r: int,
+    s_in: wp.float64,
+    blend: wp.float64,
+) -> wp.vec3d:
     """(x, y, heading) at arc length ``s_in`` on route ``r`` of world ``w`` (RouteTable.sample)."""
-    W = cum.shape[2]  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-    L = length[w, r]
+    W = route_cum.shape[2]  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+    L = route_length[w, r]
     s = wp.clamp(s_in, wp.float64(0.0), L)
-    last_seg = wp.max(count[w, r] - 2, 0)
+    last_seg = wp.max(route_count[w, r] - 2, 0)
     n_le = int(0)
     for j in range(W):
-        if cum[w, r, j] <= s:
+        if route_cum[w, r, j] <= s:
             n_le += 1
     seg = wp.clamp(n_le - 1, 0, last_seg)
-    ax = wpts[w, r, seg, 0]
-    ay = wpts[w, r, seg, 1]
-    bx = wpts[w, r, seg + 1, 0]
-    by = wpts[w, r, seg + 1, 1]
-    c0 = cum[w, r, seg]
-    c1 = cum[w, r, seg + 1]
+    ax = route_wpts[w, r, seg, 0]
+    ay = route_wpts[w, r, seg, 1]
+    bx = route_wpts[w, r, seg + 1, 0]
+    by = route_wpts[w, r, seg + 1, 1]
+    c0 = route_cum[w, r, seg]
+    c1 = route_cum[w, r, seg + 1]
     t = wp.float64(1.0)
     if c1 > c0:
         t = (s - c0) / wp.max(c1 - c0, wp.float64(1e-12))
@@ -108,8 +212,8 @@ def route_sample(wpts: wp.array4d[wp.float64], cum: wp.array3d[wp.float64],
     py = ay + t * (by - ay)
     yaw = wp.atan2(by - ay, bx - ax)
     nxt = wp.min(seg + 1, last_seg)
-    dx2 = wpts[w, r, nxt + 1, 0] - bx
-    dy2 = wpts[w, r, nxt + 1, 1] - by
+    dx2 = route_wpts[w, r, nxt + 1, 0] - bx
+    dy2 = route_wpts[w, r, nxt + 1, 1] - by
     if wp.sqrt(dx2 * dx2 + dy2 * dy2) > wp.float64(1e-9) and nxt > seg:
         yaw2 = wp.atan2(dy2, dx2)
         to_end = c1 - s
@@ -136,153 +240,166 @@ def yaw_quat64(yaw: wp.float64) -> wp.vec4d:
 
 @wp.kernel
 def control_tick(
-    cmd: wp.array2d[wp.float64], par: wp.array[wp.float64],
-    wpts: wp.array4d[wp.float64], cum: wp.array3d[wp.float64],
-    count: wp.array2d[wp.int32], length: wp.array2d[wp.float64],
-    offset: wp.array3d[wp.float64],           # (nworld, 2 robots, 2)
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    nsub: int,
+    route_wpts: wp.array4d[wp.float64],       # (nworld, NROUTE, W, 2) RouteTable.waypoints
+    route_cum: wp.array3d[wp.float64],        # (nworld, NROUTE, W) arc length at each waypoint
+    route_count: wp.array2d[wp.int32],        # (nworld, NROUTE) waypoints
+    route_length: wp.array2d[wp.float64],     # (nworld, NROUTE) (0: no such route)
+    start_offset: wp.array3d[wp.float64],     # (nworld, 2 robots, 2) start offset (perturbation)
     stand_q: wp.array2d[wp.float64],          # (2 robots, 3) hip thigh calf
     leg_phase: wp.array[wp.float64],          # (4,) legs in actuator order
     leg_act: wp.array2d[wp.int32],            # (2 robots, 12)
-    arm_act: wp.array[wp.int32], jaw_act: int,
-    arm_key: wp.array3d[wp.float64],          # (nworld, NKEY, 6)
-    snap: wp.array3d[wp.float64],             # previous tick's rows (sync capture)
-    nsub: int,
-    # transport / gait / sync state (in-out)
-    t_route: wp.array2d[wp.int32], t_s: wp.array2d[wp.float64],
-    t_xy: wp.array3d[wp.float64], t_yaw: wp.array2d[wp.float64],
-    travelled: wp.array2d[wp.float64], phase: wp.array2d[wp.float64],
-    was_sync: wp.array[wp.int32], sync_rel: wp.array2d[wp.float64],
-    sync_q: wp.array2d[wp.float64],
-    was_active: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
-    qpos: wp.array2d[wp.float32],
-    # outputs
-    mocap_seq: wp.array3d[wp.float64],        # (nworld, nsub, 2 robots * 7): pos(3) quat(4)
-    progress: wp.array3d[wp.float64],         # (nworld, nsub, 2)
-    ctrl: wp.array2d[wp.float32],
+    arm_act: wp.array[wp.int32],              # (6,)
+    # Data in:
+    qpos_in: wp.array2d[wp.float32],
+    # In:
+    cmd_in: wp.array[Command],
+    arm_key_in: wp.array3d[wp.float64],       # (nworld, NKEY, 6) arm keyframes (grasp.RegisteredAlignment)
+    snap_in: wp.array3d[wp.float64],          # previous tick's rows (sync capture)
+    # Data out:
+    ctrl_out: wp.array2d[wp.float32],
+    # Out:
+    t_route_out: wp.array2d[wp.int32],        # transport state per (world, robot): route followed,
+    t_s_out: wp.array2d[wp.float64],          # arc length on it, root position and heading
+    t_xy_out: wp.array3d[wp.float64],
+    t_yaw_out: wp.array2d[wp.float64],
+    travelled_out: wp.array2d[wp.float64],    # path length
+    phase_out: wp.array2d[wp.float64],        # gait phase
+    was_sync_out: wp.array[wp.int32],         # sync state: synchronized last physics tick,
+    sync_rel_out: wp.array2d[wp.float64],     # the carried pose relative to the end effector
+    sync_q_out: wp.array2d[wp.float64],       # (in the fetcher's heading frame)
+    was_active_out: wp.array[wp.int32],       # 1 stepped, 0 frozen, 2 stepped again (restore first)
+    frozen_qpos_out: wp.array2d[wp.float32],
+    mocap_seq_out: wp.array3d[wp.float64],    # (nworld, nsub, 2 robots * 7): pos(3) quat(4)
+    progress_out: wp.array3d[wp.float64],     # (nworld, nsub, 2)
 ):
     # one thread per (world, robot): rb 0 the guider, rb 1 the fetcher (and its arm and the sync)
     w, rb = wp.tid()  # type: ignore[misc]  # warp's stubs type tid() as int; a 2-d launch gives a pair
-    active = cmd[w, CMD_ACTIVE] > wp.float64(0.5)
-    phys = active and cmd[w, CMD_PHYS] > wp.float64(0.5)
+    cmd = cmd_in[w]
+    active = cmd.active
+    phys = active and cmd.phys
     if rb == 0:
-        if not phys and was_active[w] != 0:  # freeze the state reached at the end of the last stepped tick
-            for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-                frozen_qpos[w, j] = qpos[w, j]
-            was_active[w] = 0
-        elif phys and was_active[w] == 0:   # stepped again: _apply_roots restores the frozen state first
-            was_active[w] = 2
+        if not phys and was_active_out[w] != 0:  # freeze the state reached at the end of the last stepped tick
+            for j in range(qpos_in.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+                frozen_qpos_out[w, j] = qpos_in[w, j]
+            was_active_out[w] = 0
+        elif phys and was_active_out[w] == 0:   # stepped again: _apply_roots restores the frozen state first
+            was_active_out[w] = 2
     if not active:
         return
-    dt = par[P_DT]
-    blend = par[P_BLEND]
-    rate = par[P_YAWRATE]
-    tol = par[P_TURNTOL]
+    dt = par.dt
+    blend = par.turn_blend
+    rate = par.yaw_rate
+    tol = par.turn_tol
 
     # --- object sync capture (CpuBackend._sync, "new" branch): previous tick's last row, yaw_prev
     # (the fetcher's thread, before it moves the fetcher's yaw below)
     # (physics ticks only, as CpuBackend._sync: a world advanced without physics is carried by its rows)
-    sync = cmd[w, CMD_SYNC] > wp.float64(0.5)
-    if rb == 1 and phys and sync and was_sync[w] == 0:
+    sync = cmd.sync
+    if rb == 1 and phys and sync and was_sync_out[w] == 0:
         last = nsub - 1
-        yp = t_yaw[w, 1]
-        rx = snap[w, last, F_OBJ + 0] - snap[w, last, F_EE + 0]
-        ry = snap[w, last, F_OBJ + 1] - snap[w, last, F_EE + 1]
+        yp = t_yaw_out[w, 1]
+        rx = snap_in[w, last, F_OBJ + 0] - snap_in[w, last, F_EE + 0]
+        ry = snap_in[w, last, F_OBJ + 1] - snap_in[w, last, F_EE + 1]
         c = wp.cos(-yp)
         s_ = wp.sin(-yp)
-        sync_rel[w, 0] = c * rx - s_ * ry
-        sync_rel[w, 1] = s_ * rx + c * ry
-        sync_rel[w, 2] = snap[w, last, F_OBJ + 2] - snap[w, last, F_EE + 2]
-        oq = wp.vec4d(snap[w, last, F_OBJQ + 0], snap[w, last, F_OBJQ + 1], snap[w, last, F_OBJQ + 2],
-                      snap[w, last, F_OBJQ + 3])
+        sync_rel_out[w, 0] = c * rx - s_ * ry
+        sync_rel_out[w, 1] = s_ * rx + c * ry
+        sync_rel_out[w, 2] = snap_in[w, last, F_OBJ + 2] - snap_in[w, last, F_EE + 2]
+        oq = wp.vec4d(snap_in[w, last, F_OBJQ + 0], snap_in[w, last, F_OBJQ + 1], snap_in[w, last, F_OBJQ + 2],
+                      snap_in[w, last, F_OBJQ + 3])
         q = quat_mul64(yaw_quat64(-yp), oq)
         for j in range(4):
-            sync_q[w, j] = q[j]
+            sync_q_out[w, j] = q[j]
     if rb == 1 and phys:
         if sync:
-            was_sync[w] = 1
+            was_sync_out[w] = 1
         else:
-            was_sync[w] = 0
+            was_sync_out[w] = 0
 
     # --- route transport + gait of this thread's robot (RouteTransport.advance, ScriptedGait.targets)
-    mode = int(cmd[w, CMD_MODE0 + rb])
-    route = int(cmd[w, CMD_ROUTE0 + rb])
-    speed = par[P_SPEED0 + rb]
-    root_z = par[P_ROOTZ0 + rb]
+    mode = cmd.mode[rb]
+    route = cmd.route[rb]
+    speed = par.speed[rb]
+    root_z = par.root_z[rb]
     moving = (mode == M_NAVIGATE or mode == M_MOVE or mode == M_CARRY) and route >= 0
-    if moving and route != t_route[w, rb]:
-        t_s[w, rb] = wp.float64(0.0)
+    if moving and route != t_route_out[w, rb]:
+        t_s_out[w, rb] = wp.float64(0.0)
     if moving:
-        t_route[w, rb] = route
-    x0 = t_xy[w, rb, 0]
-    y0 = t_xy[w, rb, 1]
+        t_route_out[w, rb] = route
+    x0 = t_xy_out[w, rb, 0]
+    y0 = t_xy_out[w, rb, 1]
     x = x0
     y = y0
-    cur = t_yaw[w, rb]
-    s = t_s[w, rb]
-    r = t_route[w, rb]
+    cur = t_yaw_out[w, rb]
+    s = t_s_out[w, rb]
+    r = t_route_out[w, rb]
     L = wp.float64(1.0)
     if moving:
-        L = length[w, r]
+        L = route_length[w, r]
     for k in range(nsub):
         prog = wp.float64(1.0)
         if moving:
-            hd = route_sample(wpts, cum, count, length, w, r, s, blend)
+            hd = route_sample(route_wpts, route_cum, route_count, route_length, w, r, s, blend)
             err = wrap_angle(hd[2] - cur)
             turning = wp.abs(err) > tol
             cur = cur + wp.clamp(err, -rate * dt, rate * dt)
             if not turning:
                 s = wp.min(s + speed * dt, L)
-            ps = route_sample(wpts, cum, count, length, w, r, s, blend)
+            ps = route_sample(route_wpts, route_cum, route_count, route_length, w, r, s, blend)
             if not turning:
                 cur = ps[2]
-            x = ps[0] + offset[w, rb, 0]
-            y = ps[1] + offset[w, rb, 1]
+            x = ps[0] + start_offset[w, rb, 0]
+            y = ps[1] + start_offset[w, rb, 1]
             prog = s / wp.max(L, wp.float64(1e-12))
-        progress[w, k, rb] = prog
+        progress_out[w, k, rb] = prog
         base = rb * 7
-        mocap_seq[w, k, base + 0] = x
-        mocap_seq[w, k, base + 1] = y
-        mocap_seq[w, k, base + 2] = root_z
+        mocap_seq_out[w, k, base + 0] = x
+        mocap_seq_out[w, k, base + 1] = y
+        mocap_seq_out[w, k, base + 2] = root_z
         q = yaw_quat64(cur)
         for j in range(4):
-            mocap_seq[w, k, base + 3 + j] = q[j]
+            mocap_seq_out[w, k, base + 3 + j] = q[j]
     if moving:
-        t_s[w, rb] = s
-    t_xy[w, rb, 0] = x
-    t_xy[w, rb, 1] = y
-    t_yaw[w, rb] = cur
+        t_s_out[w, rb] = s
+    t_xy_out[w, rb, 0] = x
+    t_xy_out[w, rb, 1] = y
+    t_yaw_out[w, rb] = cur
     step = wp.sqrt((x - x0) * (x - x0) + (y - y0) * (y - y0))
-    travelled[w, rb] = travelled[w, rb] + step
+    travelled_out[w, rb] = travelled_out[w, rb] + step
     # gait: phase advances with distance; trot only while the root moved this tick
     two_pi = wp.float64(2.0 * math.pi)
-    ph0 = wp.mod(phase[w, rb] + two_pi * step / par[P_STRIDE], two_pi)
+    ph0 = wp.mod(phase_out[w, rb] + two_pi * step / par.stride, two_pi)
     if ph0 < wp.float64(0.0):
         ph0 = ph0 + two_pi
-    phase[w, rb] = ph0
+    phase_out[w, rb] = ph0
     mv = wp.float64(0.0)
     if step > wp.float64(0.0):
         mv = wp.float64(1.0)
     for leg in range(4):
         ph = ph0 + leg_phase[leg]
         sn = wp.sin(ph)
-        ctrl[w, leg_act[rb, leg * 3 + 0]] = wp.float32(stand_q[rb, 0])
-        ctrl[w, leg_act[rb, leg * 3 + 1]] = wp.float32(stand_q[rb, 1] + mv * par[P_THIGH_AMP] * sn)
-        ctrl[w, leg_act[rb, leg * 3 + 2]] = wp.float32(stand_q[rb, 2] - mv * par[P_CALF_AMP] * wp.max(sn, wp.float64(0.0)))
+        ctrl_out[w, leg_act[rb, leg * 3 + 0]] = wp.float32(stand_q[rb, 0])
+        ctrl_out[w, leg_act[rb, leg * 3 + 1]] = wp.float32(stand_q[rb, 1] + mv * par.thigh_amp * sn)
+        ctrl_out[w, leg_act[rb, leg * 3 + 2]] = wp.float32(stand_q[rb, 2] - mv * par.calf_amp * wp.max(sn, wp.float64(0.0)))
 
     if rb == 0:
         return
     # --- arm keyframes and jaw law (controllers.arm_targets)
-    fm = int(cmd[w, CMD_MODE1])
-    el = cmd[w, CMD_EL1]
+    fm = cmd.mode[1]
+    el = cmd.elapsed[1]
     src = K_STOW
     dst = K_STOW
     u = wp.float64(0.0)
     if fm == M_STAGE:
         src = K_STOW
         dst = K_STAGE
-        u = smooth01(el / wp.max(par[P_STAGE_S], wp.float64(1e-9)))
+        u = smooth01(el / wp.max(par.stage_s, wp.float64(1e-9)))
     elif fm == M_APPROACH:
-        half = wp.float64(0.5) * par[P_APPROACH_S]
+        half = wp.float64(0.5) * par.approach_s
         if el < half:
             src = K_STAGE
             dst = K_PREGRASP
@@ -299,22 +416,22 @@ def control_tick(
     elif fm == M_LIFT:
         src = K_GRASP
         dst = K_LIFT
-        u = smooth01(el / wp.max(par[P_LIFT_S], wp.float64(1e-9)))
+        u = smooth01(el / wp.max(par.lift_s, wp.float64(1e-9)))
     elif fm == M_HOLD or fm == M_CARRY or fm == M_DONE:
         src = K_LIFT
         dst = K_LIFT
     for j in range(6):
-        q0 = arm_key[w, src, j]
-        ctrl[w, arm_act[j]] = wp.float32(q0 + u * (arm_key[w, dst, j] - q0))
-    g = par[P_JAW_OPEN]
+        q0 = arm_key_in[w, src, j]
+        ctrl_out[w, arm_act[j]] = wp.float32(q0 + u * (arm_key_in[w, dst, j] - q0))
+    g = par.jaw_open
     if fm == M_CLOSE:
-        uc = smooth01(el / par[P_CLOSE_S])
-        g = par[P_JAW_OPEN] + uc * (par[P_JAW_CLOSED] - par[P_JAW_OPEN])
+        uc = smooth01(el / par.close_s)
+        g = par.jaw_open + uc * (par.jaw_closed - par.jaw_open)
     elif fm == M_LIFT or fm == M_HOLD or fm == M_CARRY or fm == M_DONE:
-        g = par[P_JAW_CLOSED]
-    if par[P_FAULT_OPEN] > wp.float64(0.5):
-        g = par[P_JAW_OPEN]
-    ctrl[w, jaw_act] = wp.float32(g)
+        g = par.jaw_closed
+    if par.fault_open:
+        g = par.jaw_open
+    ctrl_out[w, ids.jaw_act] = wp.float32(g)
 
 
 # --- separation: exact signed distance between two boxes (the CPU ``separation`` sensor) ---------
@@ -434,55 +551,72 @@ def box_box_distance(ca: wp.vec3d, Ra: wp.mat33d, ha: wp.vec3d,
     return wp.min(d, cutoff)
 
 
+
+
 @wp.func
-def _apply_roots(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
-                 mocap_id: wp.array[wp.int32], frozen_qpos: wp.array2d[wp.float32],
-                 qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-                 mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat], par: wp.array[wp.float64],
-                 was_active: wp.array[wp.int32], frozen_qvel: wp.array2d[wp.float32],
-                 frozen_qacc: wp.array2d[wp.float32], qacc_warmstart: wp.array2d[wp.float32]):
+def _apply_roots(
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    # In:
+    w: int,
+    k: int,
+    cmd: Command,
+    mocap_seq_in: wp.array3d[wp.float64],
+    frozen_qpos_in: wp.array2d[wp.float32],
+    frozen_qvel_in: wp.array2d[wp.float32],
+    frozen_qacc_in: wp.array2d[wp.float32],
+    # Data out:
+    qpos_out: wp.array2d[wp.float32],
+    qvel_out: wp.array2d[wp.float32],
+    qacc_warmstart_out: wp.array2d[wp.float32],
+    mocap_pos_out: wp.array2d[wp.vec3],
+    mocap_quat_out: wp.array2d[wp.quat],
+    # Out:
+    was_active_out: wp.array[wp.int32],
+):
     """Substep ``k``'s root poses (active worlds); hold frozen worlds at rest, parked out of
-    contact (``P_PARK_DZ`` > 0): both robot roots ``dz`` and the cup ``2 dz`` above their final
+    contact (``par.park_dz`` > 0): both robot roots ``dz`` and the cup ``2 dz`` above their final
     poses, so a finished world makes no contacts and costs its batch no collision or solver work
     (the CPU backend does not step finished worlds at all). Nothing reads a finished world's
     physics state: its snapshot rows repeat its last active row. Event stepping holds the worlds
     outside their manipulation window the same way (their rows are computed, ``_rigid_row``); a
     world stepped again resumes from the state it was frozen in (``was_active`` 2): positions,
     velocities and the solver's warm start, as its last stepped tick left them."""
-    if cmd[w, CMD_ACTIVE] > wp.float64(0.5) and cmd[w, CMD_PHYS] > wp.float64(0.5):
-        if k == 0 and was_active[w] == 2:
-            for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-                qpos[w, j] = frozen_qpos[w, j]
-            for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-                qvel[w, j] = frozen_qvel[w, j]
-                qacc_warmstart[w, j] = frozen_qacc[w, j]
-            was_active[w] = 1
+    if cmd.active and cmd.phys:
+        if k == 0 and was_active_out[w] == 2:
+            for j in range(qpos_out.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+                qpos_out[w, j] = frozen_qpos_in[w, j]
+            for j in range(qvel_out.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+                qvel_out[w, j] = frozen_qvel_in[w, j]
+                qacc_warmstart_out[w, j] = frozen_qacc_in[w, j]
+            was_active_out[w] = 1
         for rb in range(2):
             b = rb * 7
-            mid = mocap_id[rb]
-            mocap_pos[w, mid] = wp.vec3(wp.float32(mocap_seq[w, k, b + 0]), wp.float32(mocap_seq[w, k, b + 1]),
-                                        wp.float32(mocap_seq[w, k, b + 2]))
-            mocap_quat[w, mid] = wp.quat(wp.float32(mocap_seq[w, k, b + 3]), wp.float32(mocap_seq[w, k, b + 4]),
-                                         wp.float32(mocap_seq[w, k, b + 5]), wp.float32(mocap_seq[w, k, b + 6]))
+            mid = ids.root_mocap[rb]
+            mocap_pos_out[w, mid] = wp.vec3(wp.float32(mocap_seq_in[w, k, b + 0]), wp.float32(mocap_seq_in[w, k, b + 1]),
+                                            wp.float32(mocap_seq_in[w, k, b + 2]))
+            mocap_quat_out[w, mid] = wp.quat(wp.float32(mocap_seq_in[w, k, b + 3]), wp.float32(mocap_seq_in[w, k, b + 4]),
+                                             wp.float32(mocap_seq_in[w, k, b + 5]), wp.float32(mocap_seq_in[w, k, b + 6]))
     else:
-        for j in range(qpos.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-            qpos[w, j] = frozen_qpos[w, j]
-        for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-            qvel[w, j] = wp.float32(0.0)
-        dz = par[P_PARK_DZ]
+        for j in range(qpos_out.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+            qpos_out[w, j] = frozen_qpos_in[w, j]
+        for j in range(qvel_out.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+            qvel_out[w, j] = wp.float32(0.0)
+        dz = par.park_dz
         if dz > wp.float64(0.0):
-            oz = int(par[P_OBJ_QADR]) + 2
-            qpos[w, oz] = frozen_qpos[w, oz] + wp.float32(wp.float64(2.0) * dz)
+            oz = ids.obj_qadr + 2
+            qpos_out[w, oz] = frozen_qpos_in[w, oz] + wp.float32(wp.float64(2.0) * dz)
             for rb in range(2):
-                mid = mocap_id[rb]
-                p = mocap_pos[w, mid]
-                mocap_pos[w, mid] = wp.vec3(p[0], p[1], wp.float32(par[P_ROOTZ0 + rb] + dz))
+                mid = ids.root_mocap[rb]
+                p = mocap_pos_out[w, mid]
+                mocap_pos_out[w, mid] = wp.vec3(p[0], p[1], wp.float32(par.root_z[rb] + dz))
 
 
 @wp.func
-def _geom_box(w: int, g: int, geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33]):
-    p = geom_xpos[w, g]
-    R = geom_xmat[w, g]
+def _geom_box(w: int, g: int, geom_xpos_in: wp.array2d[wp.vec3], geom_xmat_in: wp.array2d[wp.mat33]):
+    p = geom_xpos_in[w, g]
+    R = geom_xmat_in[w, g]
     return wp.vec3d(wp.float64(p[0]), wp.float64(p[1]), wp.float64(p[2])), wp.mat33d(
         wp.float64(R[0, 0]), wp.float64(R[0, 1]), wp.float64(R[0, 2]),
         wp.float64(R[1, 0]), wp.float64(R[1, 1]), wp.float64(R[1, 2]),
@@ -490,51 +624,78 @@ def _geom_box(w: int, g: int, geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.arra
 
 
 @wp.func
-def separation(w: int, geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33],
-               sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d], cutoff: wp.float64) -> wp.float64:
+def separation(
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    sep_half: wp.array2d[wp.vec3d],           # (nworld, 2) half sizes of the two boxes
+    # Data in:
+    geom_xpos_in: wp.array2d[wp.vec3],
+    geom_xmat_in: wp.array2d[wp.mat33],
+    # In:
+    w: int,
+) -> wp.float64:
     """World ``w``'s separation (object base box against the pickup support box) from the geom
     poses of the step just taken -- the kinematics its sensors saw."""
-    ca, Ra = _geom_box(w, sep_geom[0], geom_xpos, geom_xmat)
-    cb, Rb = _geom_box(w, sep_geom[1], geom_xpos, geom_xmat)
-    return box_box_distance(ca, Ra, sep_half[w, 0], cb, Rb, sep_half[w, 1], cutoff)
+    ca, Ra = _geom_box(w, ids.sep_geom[0], geom_xpos_in, geom_xmat_in)
+    cb, Rb = _geom_box(w, ids.sep_geom[1], geom_xpos_in, geom_xmat_in)
+    return box_box_distance(ca, Ra, sep_half[w, 0], cb, Rb, sep_half[w, 1], par.sep_cutoff)
 
 
 @wp.kernel
-def separation_now(geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32],
-                   sep_half: wp.array2d[wp.vec3d], par: wp.array[wp.float64], out: wp.array[wp.float64]):
+def separation_now(
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    sep_half: wp.array2d[wp.vec3d],
+    # Data in:
+    geom_xpos_in: wp.array2d[wp.vec3],
+    geom_xmat_in: wp.array2d[wp.mat33],
+    # Out:
+    sep_out: wp.array[wp.float64],
+):
     """Every world's separation from the current geom poses (tests, diagnostics)."""
     w = wp.tid()
-    out[w] = separation(w, geom_xpos, geom_xmat, sep_geom, sep_half, par[P_SEP_CUTOFF])
+    sep_out[w] = separation(par, ids, sep_half, geom_xpos_in, geom_xmat_in, w)
 
 
 @wp.func
-def _rigid_row(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
-               progress: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
-               snap: wp.array3d[wp.float64]):
+def _rigid_row(
+    # In:
+    w: int,
+    k: int,
+    cmd: Command,
+    mocap_seq_in: wp.array3d[wp.float64],
+    progress_in: wp.array3d[wp.float64],
+    anchor_in: wp.array2d[wp.float64],
+    anchor_yaw_in: wp.array[wp.float64],
+    # Out:
+    snap_out: wp.array3d[wp.float64],
+):
     """Row ``k`` of a world advanced without physics (``stepping.rigid_rows``): its anchor row (the
     last simulated one) with substep ``k``'s roots and route progress; the end effector, and once
     synchronized the cup and its grasp reference, moved rigidly with the fetcher's root. Root
     positions pass through float32, as the physics rows read them from the mocap bodies."""
-    for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-        snap[w, k, f] = anchor[w, f]
-    gx = wp.float64(wp.float32(mocap_seq[w, k, 0]))
-    gy = wp.float64(wp.float32(mocap_seq[w, k, 1]))
-    fx = wp.float64(wp.float32(mocap_seq[w, k, 7]))
-    fy = wp.float64(wp.float32(mocap_seq[w, k, 8]))
-    snap[w, k, F_GX] = gx
-    snap[w, k, F_GY] = gy
-    snap[w, k, F_FX] = fx
-    snap[w, k, F_FY] = fy
-    snap[w, k, F_GPROG] = progress[w, k, 0]
-    snap[w, k, F_FPROG] = progress[w, k, 1]
-    yaw = wp.float64(2.0) * wp.atan2(mocap_seq[w, k, 13], mocap_seq[w, k, 10])
-    dyaw = yaw - anchor_yaw[w]
+    for f in range(snap_out.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        snap_out[w, k, f] = anchor_in[w, f]
+    gx = wp.float64(wp.float32(mocap_seq_in[w, k, 0]))
+    gy = wp.float64(wp.float32(mocap_seq_in[w, k, 1]))
+    fx = wp.float64(wp.float32(mocap_seq_in[w, k, 7]))
+    fy = wp.float64(wp.float32(mocap_seq_in[w, k, 8]))
+    snap_out[w, k, F_GX] = gx
+    snap_out[w, k, F_GY] = gy
+    snap_out[w, k, F_FX] = fx
+    snap_out[w, k, F_FY] = fy
+    snap_out[w, k, F_GPROG] = progress_in[w, k, 0]
+    snap_out[w, k, F_FPROG] = progress_in[w, k, 1]
+    yaw = wp.float64(2.0) * wp.atan2(mocap_seq_in[w, k, 13], mocap_seq_in[w, k, 10])
+    dyaw = yaw - anchor_yaw_in[w]
     c = wp.cos(dyaw)
     s = wp.sin(dyaw)
-    ax = anchor[w, F_FX]
-    ay = anchor[w, F_FY]
+    ax = anchor_in[w, F_FX]
+    ay = anchor_in[w, F_FY]
     nmoved = 1
-    if cmd[w, CMD_SYNC] > wp.float64(0.5):
+    if cmd.sync:
         nmoved = 3
     for i in range(nmoved):
         f = F_EE
@@ -542,205 +703,328 @@ def _rigid_row(w: int, k: int, cmd: wp.array2d[wp.float64], mocap_seq: wp.array3
             f = F_OBJ
         elif i == 2:
             f = F_REF
-        rx = anchor[w, f] - ax
-        ry = anchor[w, f + 1] - ay
-        snap[w, k, f] = fx + c * rx - s * ry
-        snap[w, k, f + 1] = fy + s * rx + c * ry
+        rx = anchor_in[w, f] - ax
+        ry = anchor_in[w, f + 1] - ay
+        snap_out[w, k, f] = fx + c * rx - s * ry
+        snap_out[w, k, f + 1] = fy + s * rx + c * ry
     if nmoved == 3:
-        q = quat_mul64(yaw_quat64(dyaw), wp.vec4d(anchor[w, F_OBJQ], anchor[w, F_OBJQ + 1], anchor[w, F_OBJQ + 2],
-                                                  anchor[w, F_OBJQ + 3]))
+        q = quat_mul64(yaw_quat64(dyaw), wp.vec4d(anchor_in[w, F_OBJQ], anchor_in[w, F_OBJQ + 1],
+                                                  anchor_in[w, F_OBJQ + 2], anchor_in[w, F_OBJQ + 3]))
         for j in range(4):
-            snap[w, k, F_OBJQ + j] = q[j]
+            snap_out[w, k, F_OBJQ + j] = q[j]
 
 
 @wp.func
-def _snapshot_row(w: int, k: int, cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3],
-                  xquat: wp.array2d[wp.quat], site_xpos: wp.array2d[wp.vec3], kid: wp.array[wp.int32],
-                  pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33],
-                  sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64],
-                  clock: wp.array[wp.float64], par: wp.array[wp.float64], snap: wp.array3d[wp.float64],
-                  mocap_seq: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64],
-                  anchor_yaw: wp.array[wp.float64]):
+def _snapshot_row(
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    sep_half: wp.array2d[wp.vec3d],
+    # Data in:
+    xpos_in: wp.array2d[wp.vec3],
+    xquat_in: wp.array2d[wp.quat],
+    site_xpos_in: wp.array2d[wp.vec3],
+    geom_xpos_in: wp.array2d[wp.vec3],
+    geom_xmat_in: wp.array2d[wp.mat33],
+    # In:
+    w: int,
+    k: int,
+    cmd: Command,
+    mocap_seq_in: wp.array3d[wp.float64],
+    progress_in: wp.array3d[wp.float64],
+    clock_in: wp.array[wp.float64],
+    anchor_in: wp.array2d[wp.float64],
+    anchor_yaw_in: wp.array[wp.float64],
+    # Out:
+    pad_out: wp.array2d[wp.int32],
+    snap_out: wp.array3d[wp.float64],
+):
     """Row ``k`` of the tick's snapshot from the kinematics and contacts of substep ``k`` -- what
-    the CPU backend's sensors read there (CpuBackend.tick; the sensors are listed in
+    the CPU backend's sensors read there (``CpuBackend._rows``; the sensors are listed in
     ``sim/model.py``): frame positions and the cup's orientation straight from ``xpos`` /
     ``xquat`` / ``site_xpos``, the pad contacts from :func:`pad_contacts`, the separation from the
     step's geom poses (:func:`separation`); worlds advanced without physics get
     :func:`_rigid_row`. Then the pad flags are cleared for the next step."""
-    if cmd[w, CMD_ACTIVE] > wp.float64(0.5) and cmd[w, CMD_PHYS] < wp.float64(0.5):
-        _rigid_row(w, k, cmd, mocap_seq, progress, anchor, anchor_yaw, snap)
-        snap[w, k, F_TIME] = clock[w] + par[P_DT] * wp.float64(k + 1)
-    elif cmd[w, CMD_ACTIVE] > wp.float64(0.5):
-        snap[w, k, F_TIME] = clock[w] + par[P_DT] * wp.float64(k + 1)
-        g = xpos[w, kid[KID_GROOT]]
-        f = xpos[w, kid[KID_FROOT]]
-        snap[w, k, F_GX] = wp.float64(g[0])
-        snap[w, k, F_GY] = wp.float64(g[1])
-        snap[w, k, F_FX] = wp.float64(f[0])
-        snap[w, k, F_FY] = wp.float64(f[1])
-        snap[w, k, F_GPROG] = progress[w, k, 0]
-        snap[w, k, F_FPROG] = progress[w, k, 1]
-        snap[w, k, F_STATOR] = wp.float64(pad[w, 0])
-        snap[w, k, F_JAW] = wp.float64(pad[w, 1])
-        o = xpos[w, kid[KID_OBJ]]
-        e = site_xpos[w, kid[KID_EE]]
-        r = site_xpos[w, kid[KID_REF]]
-        q = xquat[w, kid[KID_OBJ]]
+    if cmd.active and not cmd.phys:
+        _rigid_row(w, k, cmd, mocap_seq_in, progress_in, anchor_in, anchor_yaw_in, snap_out)
+        snap_out[w, k, F_TIME] = clock_in[w] + par.dt * wp.float64(k + 1)
+    elif cmd.active:
+        snap_out[w, k, F_TIME] = clock_in[w] + par.dt * wp.float64(k + 1)
+        g = xpos_in[w, ids.root_body[0]]
+        f = xpos_in[w, ids.root_body[1]]
+        snap_out[w, k, F_GX] = wp.float64(g[0])
+        snap_out[w, k, F_GY] = wp.float64(g[1])
+        snap_out[w, k, F_FX] = wp.float64(f[0])
+        snap_out[w, k, F_FY] = wp.float64(f[1])
+        snap_out[w, k, F_GPROG] = progress_in[w, k, 0]
+        snap_out[w, k, F_FPROG] = progress_in[w, k, 1]
+        snap_out[w, k, F_STATOR] = wp.float64(pad_out[w, 0])
+        snap_out[w, k, F_JAW] = wp.float64(pad_out[w, 1])
+        o = xpos_in[w, ids.obj_body]
+        e = site_xpos_in[w, ids.ee_site]
+        r = site_xpos_in[w, ids.grasp_ref_site]
+        q = xquat_in[w, ids.obj_body]
         for j in range(3):
-            snap[w, k, F_OBJ + j] = wp.float64(o[j])
-            snap[w, k, F_EE + j] = wp.float64(e[j])
-            snap[w, k, F_REF + j] = wp.float64(r[j])
+            snap_out[w, k, F_OBJ + j] = wp.float64(o[j])
+            snap_out[w, k, F_EE + j] = wp.float64(e[j])
+            snap_out[w, k, F_REF + j] = wp.float64(r[j])
         for j in range(4):
-            snap[w, k, F_OBJQ + j] = wp.float64(q[j])
-        snap[w, k, F_SEP] = separation(w, geom_xpos, geom_xmat, sep_geom, sep_half, par[P_SEP_CUTOFF])
-    pad[w, 0] = 0
-    pad[w, 1] = 0
+            snap_out[w, k, F_OBJQ + j] = wp.float64(q[j])
+        snap_out[w, k, F_SEP] = separation(par, ids, sep_half, geom_xpos_in, geom_xmat_in, w)
+    pad_out[w, 0] = 0
+    pad_out[w, 1] = 0
 
 
 @wp.kernel
-def pad_contacts(nacon: wp.array[wp.int32], contact_geom: wp.array[wp.vec2i], contact_worldid: wp.array[wp.int32],
-                 contact_type: wp.array[wp.int32], geom_bodyid: wp.array[wp.int32], kid: wp.array[wp.int32],
-                 constraint_bit: int, pad: wp.array2d[wp.int32]):
+def pad_contacts(
+    # Model:
+    ids: ModelIds,
+    geom_bodyid: wp.array[wp.int32],
+    constraint_bit: int,                       # the constraint bit of mujoco_warp's contact type
+    # Data in:
+    nacon_in: wp.array[wp.int32],
+    contact_geom_in: wp.array[wp.vec2i],
+    contact_worldid_in: wp.array[wp.int32],
+    contact_type_in: wp.array[wp.int32],
+    # Out:
+    pad_out: wp.array2d[wp.int32],
+):
     """After a physics step, one thread per contact slot: flag ``pad[w, side] = 1`` when a
     constraint contact involves a geom of that gripper side's body (side 0 the stator, 1 the
     mover) and a geom of the cup body -- the CPU backend's ``contact`` sensors (body1 = side,
     body2 = cup, ``found`` > 0), as mujoco_warp's own contact sensor matches them
     (sensor._contact_match: constraint contacts, either order)."""
     c = wp.tid()
-    if c >= nacon[0]:
+    if c >= nacon_in[0]:
         return
-    if (contact_type[c] & constraint_bit) == 0:
+    if (contact_type_in[c] & constraint_bit) == 0:
         return
-    g = contact_geom[c]
-    cup = kid[KID_OBJ]
+    g = contact_geom_in[c]
+    cup = ids.obj_body
     if geom_bodyid[g[0]] != cup and geom_bodyid[g[1]] != cup:
         return
-    w = contact_worldid[c]
+    w = contact_worldid_in[c]
     for side in range(2):
-        pb = kid[KID_STATOR + side]
+        pb = ids.pad_body[side]
         if geom_bodyid[g[0]] == pb or geom_bodyid[g[1]] == pb:
-            pad[w, side] = 1
+            pad_out[w, side] = 1
 
 
 @wp.func
-def _tick_end(w: int, cmd: wp.array2d[wp.float64], t_yaw: wp.array2d[wp.float64],
-              sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
-              obj_qadr: int, obj_dadr: int, nsub: int,
-              qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-              snap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
-              qacc_warmstart: wp.array2d[wp.float32], frozen_qvel: wp.array2d[wp.float32],
-              frozen_qacc: wp.array2d[wp.float32]):
+def _keep_dynamics(
+    # Data in:
+    qvel_in: wp.array2d[wp.float32],
+    qacc_warmstart_in: wp.array2d[wp.float32],
+    # In:
+    w: int,
+    # Out:
+    frozen_qvel_out: wp.array2d[wp.float32],
+    frozen_qacc_out: wp.array2d[wp.float32],
+):
+    """The velocities and warm start a stepped world ends its tick with (restored if it is frozen
+    and later stepped again, ``_apply_roots``; its positions are frozen by ``control_tick``)."""
+    for j in range(qvel_in.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        frozen_qvel_out[w, j] = qvel_in[w, j]
+        frozen_qacc_out[w, j] = qacc_warmstart_in[w, j]
+
+
+@wp.func
+def _tick_end(
+    # Model:
+    ids: ModelIds,
+    nsub: int,
+    # Data in:
+    qacc_warmstart_in: wp.array2d[wp.float32],
+    # In:
+    w: int,
+    cmd: Command,
+    t_yaw_in: wp.array2d[wp.float64],
+    sync_rel_in: wp.array2d[wp.float64],
+    sync_q_in: wp.array2d[wp.float64],
+    # Data out:
+    qpos_out: wp.array2d[wp.float32],
+    qvel_out: wp.array2d[wp.float32],
+    # Out:
+    snap_out: wp.array3d[wp.float64],
+    anchor_out: wp.array2d[wp.float64],
+    anchor_yaw_out: wp.array[wp.float64],
+    frozen_qvel_out: wp.array2d[wp.float32],
+    frozen_qacc_out: wp.array2d[wp.float32],
+):
     """Object synchronized to the end effector after the last substep (CpuBackend._sync); frozen
     worlds repeat their last row in every substep row; a world the physics stepped keeps its
     last row as its anchor (``_rigid_row``)."""
     last = nsub - 1
-    if cmd[w, CMD_ACTIVE] < wp.float64(0.5):
+    if not cmd.active:
         for k in range(last):
-            for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-                snap[w, k, f] = snap[w, last, f]
+            for f in range(snap_out.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+                snap_out[w, k, f] = snap_out[w, last, f]
         return
-    if cmd[w, CMD_PHYS] < wp.float64(0.5):
+    if not cmd.phys:
         return
-    for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-        anchor[w, f] = snap[w, last, f]
-    anchor_yaw[w] = t_yaw[w, 1]
-    if cmd[w, CMD_SYNC] < wp.float64(0.5):
-        _keep_dynamics(w, qvel, qacc_warmstart, frozen_qvel, frozen_qacc)
+    for f in range(snap_out.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        anchor_out[w, f] = snap_out[w, last, f]
+    anchor_yaw_out[w] = t_yaw_in[w, 1]
+    if not cmd.sync:
+        _keep_dynamics(qvel_out, qacc_warmstart_in, w, frozen_qvel_out, frozen_qacc_out)
         return
-    yaw = t_yaw[w, 1]
+    yaw = t_yaw_in[w, 1]
     c = wp.cos(yaw)
     s = wp.sin(yaw)
-    rx = sync_rel[w, 0]
-    ry = sync_rel[w, 1]
-    qpos[w, obj_qadr + 0] = wp.float32(snap[w, last, F_EE + 0] + c * rx - s * ry)
-    qpos[w, obj_qadr + 1] = wp.float32(snap[w, last, F_EE + 1] + s * rx + c * ry)
-    qpos[w, obj_qadr + 2] = wp.float32(snap[w, last, F_EE + 2] + sync_rel[w, 2])
-    q = quat_mul64(yaw_quat64(yaw), wp.vec4d(sync_q[w, 0], sync_q[w, 1], sync_q[w, 2], sync_q[w, 3]))
+    rx = sync_rel_in[w, 0]
+    ry = sync_rel_in[w, 1]
+    a = ids.obj_qadr
+    qpos_out[w, a + 0] = wp.float32(snap_out[w, last, F_EE + 0] + c * rx - s * ry)
+    qpos_out[w, a + 1] = wp.float32(snap_out[w, last, F_EE + 1] + s * rx + c * ry)
+    qpos_out[w, a + 2] = wp.float32(snap_out[w, last, F_EE + 2] + sync_rel_in[w, 2])
+    q = quat_mul64(yaw_quat64(yaw), wp.vec4d(sync_q_in[w, 0], sync_q_in[w, 1], sync_q_in[w, 2], sync_q_in[w, 3]))
     for j in range(4):
-        qpos[w, obj_qadr + 3 + j] = wp.float32(q[j])
+        qpos_out[w, a + 3 + j] = wp.float32(q[j])
     for j in range(6):
-        qvel[w, obj_dadr + j] = wp.float32(0.0)
-    _keep_dynamics(w, qvel, qacc_warmstart, frozen_qvel, frozen_qacc)
-
-
-@wp.func
-def _keep_dynamics(w: int, qvel: wp.array2d[wp.float32], qacc_warmstart: wp.array2d[wp.float32],
-                   frozen_qvel: wp.array2d[wp.float32], frozen_qacc: wp.array2d[wp.float32]):
-    """The velocities and warm start a stepped world ends its tick with (restored if it is frozen
-    and later stepped again, ``_apply_roots``; its positions are frozen by ``control_tick``)."""
-    for j in range(qvel.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-        frozen_qvel[w, j] = qvel[w, j]
-        frozen_qacc[w, j] = qacc_warmstart[w, j]
+        qvel_out[w, ids.obj_dadr + j] = wp.float32(0.0)
+    _keep_dynamics(qvel_out, qacc_warmstart_in, w, frozen_qvel_out, frozen_qacc_out)
 
 
 @wp.kernel
-def substep_begin(cmd: wp.array2d[wp.float64], mocap_seq: wp.array3d[wp.float64],
-                  mocap_id: wp.array[wp.int32], k: int, frozen_qpos: wp.array2d[wp.float32],
-                  qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32],
-                  mocap_pos: wp.array2d[wp.vec3], mocap_quat: wp.array2d[wp.quat],
-                  xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat], site_xpos: wp.array2d[wp.vec3],
-                  kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3],
-                  geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d],
-                  progress: wp.array3d[wp.float64],
-                  clock: wp.array[wp.float64], par: wp.array[wp.float64], rows_mocap: wp.array3d[wp.float64],
-                  anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
-                  was_active: wp.array[wp.int32], frozen_qvel: wp.array2d[wp.float32],
-                  frozen_qacc: wp.array2d[wp.float32], qacc_warmstart: wp.array2d[wp.float32],
-                  snap: wp.array3d[wp.float64]):
+def substep_begin(
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    sep_half: wp.array2d[wp.vec3d],
+    # Data in:
+    xpos_in: wp.array2d[wp.vec3],
+    xquat_in: wp.array2d[wp.quat],
+    site_xpos_in: wp.array2d[wp.vec3],
+    geom_xpos_in: wp.array2d[wp.vec3],
+    geom_xmat_in: wp.array2d[wp.mat33],
+    # In:
+    k: int,
+    cmd_in: wp.array[Command],
+    mocap_seq_in: wp.array3d[wp.float64],
+    progress_in: wp.array3d[wp.float64],
+    clock_in: wp.array[wp.float64],
+    anchor_in: wp.array2d[wp.float64],
+    anchor_yaw_in: wp.array[wp.float64],
+    frozen_qpos_in: wp.array2d[wp.float32],
+    frozen_qvel_in: wp.array2d[wp.float32],
+    frozen_qacc_in: wp.array2d[wp.float32],
+    # Data out:
+    qpos_out: wp.array2d[wp.float32],
+    qvel_out: wp.array2d[wp.float32],
+    qacc_warmstart_out: wp.array2d[wp.float32],
+    mocap_pos_out: wp.array2d[wp.vec3],
+    mocap_quat_out: wp.array2d[wp.quat],
+    # Out:
+    pad_out: wp.array2d[wp.int32],
+    was_active_out: wp.array[wp.int32],
+    snap_out: wp.array3d[wp.float64],
+):
     """Between two physics steps, one launch: snapshot row ``k - 1`` from the sensors of the step
     just taken (none for ``k = 0``), then substep ``k``'s root poses."""
     w = wp.tid()
+    cmd = cmd_in[w]
     if k > 0:
-        _snapshot_row(w, k - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
-                      progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
-    _apply_roots(w, k, cmd, mocap_seq, mocap_id, frozen_qpos, qpos, qvel, mocap_pos, mocap_quat, par, was_active,
-                 frozen_qvel, frozen_qacc, qacc_warmstart)
+        _snapshot_row(par, ids, sep_half, xpos_in, xquat_in, site_xpos_in, geom_xpos_in, geom_xmat_in,
+                      w, k - 1, cmd, mocap_seq_in, progress_in, clock_in, anchor_in, anchor_yaw_in, pad_out, snap_out)
+    _apply_roots(par, ids, w, k, cmd, mocap_seq_in, frozen_qpos_in, frozen_qvel_in, frozen_qacc_in,
+                 qpos_out, qvel_out, qacc_warmstart_out, mocap_pos_out, mocap_quat_out, was_active_out)
 
 
 @wp.kernel
-def tick_finish(cmd: wp.array2d[wp.float64], xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat],
-                site_xpos: wp.array2d[wp.vec3], kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3], geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32],
-                sep_half: wp.array2d[wp.vec3d], progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
-                rows_mocap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64], anchor_yaw: wp.array[wp.float64],
-                t_yaw: wp.array2d[wp.float64], sync_rel: wp.array2d[wp.float64], sync_q: wp.array2d[wp.float64],
-                obj_qadr: int, obj_dadr: int, nsub: int,
-                qpos: wp.array2d[wp.float32], qvel: wp.array2d[wp.float32], snap: wp.array3d[wp.float64],
-                qacc_warmstart: wp.array2d[wp.float32], frozen_qvel: wp.array2d[wp.float32],
-                frozen_qacc: wp.array2d[wp.float32]):
+def tick_finish(
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    nsub: int,
+    sep_half: wp.array2d[wp.vec3d],
+    # Data in:
+    xpos_in: wp.array2d[wp.vec3],
+    xquat_in: wp.array2d[wp.quat],
+    site_xpos_in: wp.array2d[wp.vec3],
+    geom_xpos_in: wp.array2d[wp.vec3],
+    geom_xmat_in: wp.array2d[wp.mat33],
+    qacc_warmstart_in: wp.array2d[wp.float32],
+    # In:
+    cmd_in: wp.array[Command],
+    mocap_seq_in: wp.array3d[wp.float64],
+    progress_in: wp.array3d[wp.float64],
+    clock_in: wp.array[wp.float64],
+    t_yaw_in: wp.array2d[wp.float64],
+    sync_rel_in: wp.array2d[wp.float64],
+    sync_q_in: wp.array2d[wp.float64],
+    # Data out:
+    qpos_out: wp.array2d[wp.float32],
+    qvel_out: wp.array2d[wp.float32],
+    # Out:
+    pad_out: wp.array2d[wp.int32],
+    snap_out: wp.array3d[wp.float64],
+    anchor_out: wp.array2d[wp.float64],
+    anchor_yaw_out: wp.array[wp.float64],
+    frozen_qvel_out: wp.array2d[wp.float32],
+    frozen_qacc_out: wp.array2d[wp.float32],
+):
     """After the last physics step, one launch: its snapshot row, then the tick's end (object
     sync, frozen rows)."""
     w = wp.tid()
-    _snapshot_row(w, nsub - 1, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
-                  progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
-    _tick_end(w, cmd, t_yaw, sync_rel, sync_q, obj_qadr, obj_dadr, nsub, qpos, qvel, snap, anchor, anchor_yaw,
-              qacc_warmstart, frozen_qvel, frozen_qacc)
+    cmd = cmd_in[w]
+    _snapshot_row(par, ids, sep_half, xpos_in, xquat_in, site_xpos_in, geom_xpos_in, geom_xmat_in,
+                  w, nsub - 1, cmd, mocap_seq_in, progress_in, clock_in, anchor_out, anchor_yaw_out, pad_out, snap_out)
+    _tick_end(ids, nsub, qacc_warmstart_in, w, cmd, t_yaw_in, sync_rel_in, sync_q_in, qpos_out, qvel_out,
+              snap_out, anchor_out, anchor_yaw_out, frozen_qvel_out, frozen_qacc_out)
 
 
 @wp.kernel
-def advance_clock(cmd: wp.array2d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64], nsub: int):
+def advance_clock(
+    # Model:
+    par: ControlParams,
+    nsub: int,
+    # In:
+    cmd_in: wp.array[Command],
+    # Out:
+    clock_out: wp.array[wp.float64],
+):
     """Each world's mission clock, for the worlds advanced this tick: ``time_s = t[-1]`` with
     ``t = time_s + dt * arange(1, nsub + 1)`` (CPU)."""
     w = wp.tid()
-    if cmd[w, CMD_ACTIVE] > wp.float64(0.5):
-        clock[w] = clock[w] + par[P_DT] * wp.float64(nsub)
+    if cmd_in[w].active:
+        clock_out[w] = clock_out[w] + par.dt * wp.float64(nsub)
 
 
 @wp.kernel
-def settled_anchor(xpos: wp.array2d[wp.vec3], xquat: wp.array2d[wp.quat], site_xpos: wp.array2d[wp.vec3],
-                   kid: wp.array[wp.int32], pad: wp.array2d[wp.int32], geom_xpos: wp.array2d[wp.vec3],
-                   geom_xmat: wp.array2d[wp.mat33], sep_geom: wp.array[wp.int32], sep_half: wp.array2d[wp.vec3d],
-                   progress: wp.array3d[wp.float64], clock: wp.array[wp.float64], par: wp.array[wp.float64],
-                   rows_mocap: wp.array3d[wp.float64], anchor: wp.array2d[wp.float64],
-                   anchor_yaw: wp.array[wp.float64], t_yaw: wp.array2d[wp.float64],
-                   cmd: wp.array2d[wp.float64], snap: wp.array3d[wp.float64], qvel: wp.array2d[wp.float32],
-                   qacc_warmstart: wp.array2d[wp.float32], frozen_qvel: wp.array2d[wp.float32],
-                   frozen_qacc: wp.array2d[wp.float32]):
-    """After stabilization: every world's anchor row from the last settled step (``cmd`` marks every
-    world active and stepped; row 0 of ``snap`` is scratch), and its velocities and warm start."""
+def settled_anchor(
+    # Model:
+    par: ControlParams,
+    ids: ModelIds,
+    sep_half: wp.array2d[wp.vec3d],
+    # Data in:
+    xpos_in: wp.array2d[wp.vec3],
+    xquat_in: wp.array2d[wp.quat],
+    site_xpos_in: wp.array2d[wp.vec3],
+    geom_xpos_in: wp.array2d[wp.vec3],
+    geom_xmat_in: wp.array2d[wp.mat33],
+    qvel_in: wp.array2d[wp.float32],
+    qacc_warmstart_in: wp.array2d[wp.float32],
+    # In:
+    cmd_in: wp.array[Command],
+    mocap_seq_in: wp.array3d[wp.float64],
+    progress_in: wp.array3d[wp.float64],
+    clock_in: wp.array[wp.float64],
+    t_yaw_in: wp.array2d[wp.float64],
+    # Out:
+    pad_out: wp.array2d[wp.int32],
+    snap_out: wp.array3d[wp.float64],
+    anchor_out: wp.array2d[wp.float64],
+    anchor_yaw_out: wp.array[wp.float64],
+    frozen_qvel_out: wp.array2d[wp.float32],
+    frozen_qacc_out: wp.array2d[wp.float32],
+):
+    """After stabilization: every world's anchor row from the last settled step (``cmd_in`` marks
+    every world active and stepped; row 0 of ``snap_out`` is scratch), and its velocities and warm
+    start."""
     w = wp.tid()
-    _snapshot_row(w, 0, cmd, xpos, xquat, site_xpos, kid, pad, geom_xpos, geom_xmat, sep_geom, sep_half,
-                  progress, clock, par, snap, rows_mocap, anchor, anchor_yaw)
-    for f in range(snap.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
-        anchor[w, f] = snap[w, 0, f]
-    anchor_yaw[w] = t_yaw[w, 1]
-    _keep_dynamics(w, qvel, qacc_warmstart, frozen_qvel, frozen_qacc)
+    _snapshot_row(par, ids, sep_half, xpos_in, xquat_in, site_xpos_in, geom_xpos_in, geom_xmat_in,
+                  w, 0, cmd_in[w], mocap_seq_in, progress_in, clock_in, anchor_out, anchor_yaw_out, pad_out, snap_out)
+    for f in range(snap_out.shape[2]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
+        anchor_out[w, f] = snap_out[w, 0, f]
+    anchor_yaw_out[w] = t_yaw_in[w, 1]
+    _keep_dynamics(qvel_in, qacc_warmstart_in, w, frozen_qvel_out, frozen_qacc_out)
