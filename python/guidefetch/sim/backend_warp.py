@@ -1,31 +1,29 @@
 """GPU backend: every world of the batch in ONE mujoco_warp model/data pair, controllers as warp
-kernels, ``nsub`` physics substeps per control tick replayed as one CUDA graph.
+kernels (``sim/warp_kernels.py``), ``nsub`` physics substeps per control tick replayed as one CUDA
+graph.
 
-Scenes share one batch (measured choice, docs/GPU.md): the three mission models differ
-physically only in the pickup support's pose and size (the floor is an infinite plane; walls,
-furniture and the seat are visual-only geoms that never collide, paper 5.1). Stripping those visual
-geoms gives three models with identical structure, so one shared model serves every world and the
-scene-specific geometry goes, like the per-world perturbations (object mass/inertia, contact
-friction), into batched model fields with a leading ``nworld`` dimension
-(``put_model(batch_sizes=...)``). :func:`shared_mission_model` checks that claim field by field
-and refuses to run if any other physical field differs. One model means one graph launch per tick
-instead of one per scene. mujoco_warp never recomputes the pose of world-welded geoms (the support)
-in its step, so their per-world ``geom_xpos``/``geom_xmat`` are written into the data once at setup
-(:func:`static_geom_poses`); batched ``geom_pos`` alone does not move them.
+The device model -- one stripped mission model shared by every scene of the batch, with the
+scene geometry and the per-world perturbations in batched model fields -- is prepared on the host
+by :mod:`guidefetch.sim.warp_model`; this module puts it on the device and runs it. The mission
+start (routes, start poses and offsets, parked guiders, standing pose, grasp alignment) is
+:func:`guidefetch.sim.model.mission_start`, the same as the CPU backend's.
 
 One control tick (``tick``)::
 
-    host: pack executor commands -> pinned (nworld, 8) float64; launch the tick graph; synchronize
+    host: pack executor commands -> pinned (nworld,) warp_kernels.Command; launch the tick graph; synchronize
     graph: H2D commands, control_tick (transport, gait, arm, sync capture)
            nsub x [substep_begin (snapshot row k-1 | mocap of k, frozen hold), mjw.step, pad_contacts]
            tick_finish (last snapshot row, object sync, frozen rows, anchors), advance_clock,
            D2H snapshot (nworld, nsub, NFIELD) float64 -> pinned numpy view -> executor
 
-The device model carries no sensors (:func:`_strip_visual`): the snapshot rows read what the CPU
+The kernels take the controllers' constants as a :class:`~guidefetch.sim.warp_kernels.ControlParams`
+and the model's indices as a :class:`~guidefetch.sim.warp_kernels.ModelIds` (both by value, held by
+the captured graphs), the commands as the ``Command`` array the one H2D copy fills. The device
+model carries no sensors (``warp_model.strip_visual``): the snapshot rows read what the CPU
 backend's sensors read from the step's kinematics and contacts, and compute the separation.
 
-Event stepping (``sim/stepping.py``) marks per tick which worlds advance (``CMD_ACTIVE``) and
-which of those the physics steps (``CMD_PHYS``); the others get rigid rows from their anchors
+Event stepping (``sim/stepping.py``) marks per tick which worlds advance (``Command.active``) and
+which of those the physics steps (``Command.phys``); the others get rigid rows from their anchors
 (``_rigid_row``), and a tick that steps no world launches the graph captured without the physics
 steps. Worlds the physics does not step are held as finished worlds are (below) and resume from
 the positions, velocities and warm start they were frozen with; each world keeps its own clock.
@@ -47,6 +45,7 @@ from __future__ import annotations
 
 import os
 import time
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -54,26 +53,13 @@ import numpy as np
 from guidefetch.errors import BackendUnavailable, ConfigError
 from guidefetch.sim import constants as C
 from guidefetch.sim import controllers as K
+from guidefetch.sim import warp_model as WM
 from guidefetch.sim.backend import WorldSpec
-from guidefetch.sim.backend_cpu import ModelIndex, _name
-from guidefetch.sim.model import SEPARATION_CUTOFF_M
+from guidefetch.sim.model import SEPARATION_CUTOFF_M, MissionStart, ModelIndex, mission_start
+from guidefetch.vocab import NFIELD, ROBOTS, SNAPSHOT_FIELDS
 
-SEPARATION_PROBE_GEOM = "object_base_probe"      # sensor-only mesh twin of SEPARATION_GEOMS[0]
-SEPARATION_GEOMS = ("object_base", "pickup_support")    # the boxes the sensor's distance is between
-
-# Model fields that may differ between worlds; each is a batched ("*") mujoco_warp Model field.
-BATCHED_FIELDS = ("body_mass", "body_inertia", "body_invweight0", "body_subtreemass", "dof_invweight0",
-                  "actuator_acc0", "geom_friction", "geom_pos", "geom_quat", "geom_size", "geom_aabb",
-                  "geom_rbound")
-# MjModel fields that differ between scene models but never reach the dynamics: the free cup body's
-# default pose (qpos0; initial state is set), names, camera, light, static BVH, and the
-# qpos0-derived constants re-derived per world by mj_setConst.
-IGNORED_DIFFS = ("qpos0", "qpos_spring", "cam_", "light_", "name_", "bvh_",
-                 "dof_M0", "dof_length", "stat", "names", "paths", "text_", "tex_", "mat_")
-# body_pos/body_quat may differ only for bodies whose pose is state, not model: mocap bodies
-# (mocap_pos is data) and free-joint bodies (qpos). A static body that moved between scenes would
-# carry world-static geoms whose poses mujoco_warp never recomputes (see static_geom_poses).
-BODY_POSE_FIELDS = ("body_pos", "body_quat")
+if TYPE_CHECKING:      # warp is imported in the constructor (module docstring)
+    from guidefetch.sim.warp_kernels import ControlParams, ModelIds
 
 
 def _import_warp(device: str | None):
@@ -89,153 +75,6 @@ def _import_warp(device: str | None):
         raise BackendUnavailable("backend warp: expected a CUDA device; found none "
                                  "(use --backend cpu, or GUIDEFETCH_WARP_DEVICE=cpu for a slow smoke test)")
     return wp, mjw, dev
-
-
-_JACOBIAN = {"auto": mujoco.mjtJacobian.mjJAC_AUTO, "dense": mujoco.mjtJacobian.mjJAC_DENSE,
-             "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
-
-
-def _strip_visual(xml: str, jacobian: str = "auto") -> mujoco.MjModel:
-    """Mission model without what never reaches the dynamics: the non-colliding worldbody geoms
-    (visual-only scene furniture), cameras and lights (mujoco_warp updates their poses every
-    step: two kernel launches per substep for nothing), and every sensor, with the separation
-    sensor's sensor-only probe geom: the snapshot kernels read what the CPU backend's sensors
-    read straight from the step's kinematics and contacts (warp_kernels._snapshot_row,
-    pad_contacts, separation). With the sensors, a mujoco_warp step launched 6 more kernels
-    (tools/count_launches.py: sensor stages, contact matching and sorting, and the distance
-    sensor's mesh-box pair in the convex CCD kernel, EPA while the cup rests, in every world and
-    substep)."""
-    spec = mujoco.MjSpec.from_string(xml)
-    for g in [g for g in spec.worldbody.geoms if g.contype == 0 and g.conaffinity == 0]:
-        spec.delete(g)
-    for find, name in ((spec.geom, SEPARATION_PROBE_GEOM), (spec.mesh, SEPARATION_PROBE_GEOM + "_mesh")):
-        el = find(name)
-        if el is None:
-            raise ConfigError(f"backend warp: expected {name!r} (the separation sensor's probe) in the "
-                              "mission model; found none")
-        spec.delete(el)
-    for sensor in list(spec.sensors):
-        spec.delete(sensor)
-    for c in list(spec.cameras):
-        spec.delete(c)
-    for light in list(spec.lights):
-        spec.delete(light)
-    if jacobian not in _JACOBIAN:
-        raise ConfigError(f"backend warp: jacobian expected one of {sorted(_JACOBIAN)}; found {jacobian!r}")
-    spec.option.jacobian = _JACOBIAN[jacobian]     # the layout of the linear algebra, not the physics
-    return spec.compile()
-
-
-def shared_mission_model(scenes, jacobian: str = "auto") -> tuple[mujoco.MjModel, dict[str, mujoco.MjModel]]:
-    """One stripped model serving every scene, plus each scene's stripped model (for its geom
-    fields). Raises ConfigError naming the field if scenes differ outside BATCHED_FIELDS."""
-    from guidefetch.sim.model import mission_xml
-
-    stripped = {s: _strip_visual(mission_xml(s), jacobian) for s in ("home", "supermarket", "hospital")}
-    ref = stripped["home"]
-    allowed = set(BATCHED_FIELDS)
-    free_body = np.zeros(ref.nbody, bool)
-    free_body[ref.jnt_bodyid[ref.jnt_type == mujoco.mjtJoint.mjJNT_FREE]] = True
-    state_posed = (ref.body_mocapid >= 0) | free_body
-    for s, m in stripped.items():
-        for name in BODY_POSE_FIELDS:
-            a, b = getattr(ref, name), getattr(m, name)
-            bad = np.nonzero(~state_posed & ~np.all(a == b, axis=1))[0]
-            if bad.size:
-                raise ConfigError(f"backend warp: scene {s!r} differs from 'home' in {name} of static body "
-                                  f"{ref.body(int(bad[0])).name!r}; expected differences only for mocap or "
-                                  "free bodies, so the scenes cannot share one model")
-        for name in dir(ref):
-            if (name.startswith("_") or name in allowed or name in BODY_POSE_FIELDS
-                    or name.startswith(IGNORED_DIFFS)):
-                continue
-            a = getattr(ref, name, None)
-            if not isinstance(a, np.ndarray):
-                continue
-            b = getattr(m, name)
-            if a.shape != b.shape or (a.dtype.kind in "fiub" and not np.array_equal(a, b)):
-                raise ConfigError(f"backend warp: scene {s!r} differs from 'home' in model field {name!r} "
-                                  f"(shapes {a.shape} vs {b.shape}); it is not a batched field, so the "
-                                  "scenes cannot share one model")
-        for f in ("timestep", "integrator", "cone", "solver", "iterations", "ls_iterations", "tolerance",
-                  "impratio", "noslip_iterations"):
-            if getattr(ref.opt, f) != getattr(m.opt, f):
-                raise ConfigError(f"backend warp: scene {s!r} option {f} differs from 'home'")
-    return ref, {s: stripped[s] for s in sorted(set(scenes))}
-
-
-def set_device_options(m, mjw, iterations: int, box_box: str) -> None:
-    """The warp backend's solver, collider and sensor settings on a mujoco_warp ``Model``:
-    - sensors off: the device model has none, and with the flag mujoco_warp skips its sensor
-      stages on the host too (tools/count_launches.py: 419 wp.launch calls a tick instead of 455,
-      the same 331 launched);
-    - the float32 Newton iteration cap (constants.WARP_SOLVER_ITERATIONS says why); hits are
-      counted per world in d.overflow (``solver_cap_hits``), not printed from the kernel;
-    - the box-box collider (constants.WARP_BOX_BOX): mujoco_warp switches box-box pairs from its
-      convex CCD path to the primitive box-box collider when NATIVECCD is disabled."""
-    if box_box not in ("primitive", "ccd"):
-        raise ConfigError(f"backend warp: box_box expected 'primitive' or 'ccd'; found {box_box!r}")
-    m.opt.iterations = iterations
-    m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_SENSOR)   # none are read
-    m.opt.warn_overflow = int(m.opt.warn_overflow) & ~int(mjw.OverflowType.ITERATIONS)
-    if box_box == "primitive":
-        m.opt.disableflags = int(m.opt.disableflags) | int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
-
-
-def world_model_fields(shared: mujoco.MjModel, scene_model: mujoco.MjModel, w: WorldSpec,
-                       mass_scale: float = 1.0) -> dict[str, np.ndarray]:
-    """The BATCHED_FIELDS of one world: its scene's stripped model with the perturbation applied
-    exactly as the CPU backend applies it (world.apply_perturbation_to_model, then mj_setConst)."""
-    import copy
-
-    from guidefetch.sim.world import apply_perturbation_to_model
-
-    m = copy.deepcopy(scene_model)
-    apply_perturbation_to_model(m, w.perturbation)
-    if mass_scale != 1.0:
-        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
-        m.body_mass[b] *= mass_scale
-        m.body_inertia[b] *= mass_scale
-        mujoco.mj_setConst(m, mujoco.MjData(m))
-    out = {}
-    for f in BATCHED_FIELDS:
-        v = np.array(getattr(m, f), dtype=np.float64)
-        if f == "geom_aabb":
-            v = v.reshape(-1, 2, 3)
-        out[f] = v
-    return out
-
-
-def static_geom_poses(shared: mujoco.MjModel, geom_pos: np.ndarray, geom_quat: np.ndarray,
-                      qpos: np.ndarray, mocap_pos: np.ndarray, mocap_quat: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-world ``geom_xpos`` ``(nworld, ngeom, 3)`` and ``geom_xmat`` ``(nworld, ngeom, 3, 3)``
-    by C MuJoCo kinematics of the shared model with each world's own (batched) geom_pos/geom_quat.
-
-    Why: mujoco_warp treats geoms welded to the world (the pickup support) as static and never
-    recomputes their global pose in the step; ``make_data`` fills it once from the host model, so
-    without this every world would collide with the *shared* model's support (home's), whatever
-    its batched geom_pos says."""
-    import copy
-
-    m = copy.deepcopy(shared)
-    d = mujoco.MjData(m)
-    n = geom_pos.shape[0]
-    xpos = np.zeros((n, m.ngeom, 3))
-    xmat = np.zeros((n, m.ngeom, 3, 3))
-    for i in range(n):                          # setup only
-        m.geom_pos[:], m.geom_quat[:] = geom_pos[i], geom_quat[i]
-        d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = qpos[i], mocap_pos[i], mocap_quat[i]
-        mujoco.mj_kinematics(m, d)
-        xpos[i], xmat[i] = d.geom_xpos, d.geom_xmat.reshape(-1, 3, 3)
-    return xpos, xmat
-
-
-def static_geom_mask(m: mujoco.MjModel) -> np.ndarray:
-    """Geoms whose pose mujoco_warp computes only in make_data (welded to the world, not under a
-    mocap root): the same test as mujoco_warp's ``_geom_local_to_global``."""
-    b = m.geom_bodyid
-    return (m.body_weldid[b] == 0) & (m.body_mocapid[m.body_rootid[b]] == -1)
 
 
 class WarpBackend:
@@ -269,63 +108,40 @@ class WarpBackend:
         self.nsub = int(self.cfg.control_substeps)
         self.dt_s = C.TIMESTEP_S
         self.jacobian = jacobian or C.WARP_JACOBIAN
-        self.mjm, scene_models = shared_mission_model({w.scene for w in worlds}, self.jacobian)
+        self.mjm, scene_models = WM.shared_mission_model({w.scene for w in worlds}, self.jacobian)
         mjm = self.mjm
         if abs(mjm.opt.timestep - self.dt_s) > 1e-12:
             raise ConfigError(f"backend warp: model timestep {mjm.opt.timestep} != TIMESTEP_S {self.dt_s}")
         self.ix = ModelIndex(mjm)
-        from guidefetch import _core
+        self.fields = {f: i for i, f in enumerate(SNAPSHOT_FIELDS)}
+        self.nfield = NFIELD
 
-        self.fields = {f: i for i, f in enumerate(_core.SNAPSHOT_FIELDS)}
-        self.nfield = len(self.fields)
-        self._check_field_layout()
-
-        # --- host-side geometry, routes, starts (identical to CpuBackend) ----------------------
-        from guidefetch.sim.registry import scene_geometry
-        from guidefetch.sim.robots import stand_height_m
-
-        geoms = {s: scene_geometry(s) for s in scene_models}
-        self.geoms = geoms
-        self.routes = K.RouteTable([{k: v["waypoints"] for k, v in geoms[w.scene]["routes"].items()} for w in worlds])
-        self.parked = np.array([w.schedule == "sequential" for w in worlds])
-        start = {r: np.array([[geoms[w.scene]["starts"][r][k] for k in ("x", "y")] for w in worlds], float)
-                 for r in ("guider", "fetcher")}
-        syaw = {r: np.array([geoms[w.scene]["starts"][r]["yaw"] for w in worlds], float) for r in ("guider", "fetcher")}
-        off = {r: np.array([w.perturbation[f"{r}_start_offset_m"][:2] for w in worlds], float) for r in ("guider", "fetcher")}
-        start["guider"][self.parked] = np.asarray(C.PARKED_XY_M)
-        off["guider"][self.parked] = 0.0
-        self.offset_xy = np.stack([off["guider"], off["fetcher"]], 1)            # (n, 2, 2)
-        self.root_z = {r: stand_height_m(r) for r in ("guider", "fetcher")}
-        from guidefetch.sim import grasp as G_
-        from guidefetch.sim.robots import jaw_open_rad
-
-        if (WK.K_STOW, WK.K_STAGE, WK.K_PREGRASP, WK.K_GRASP, WK.K_LIFT, WK.NKEY) != (
-                G_.K_STOW, G_.K_STAGE, G_.K_PREGRASP, G_.K_GRASP, G_.K_LIFT, G_.NKEY):
-            raise ConfigError("backend warp: warp_kernels' keyframe slots differ from sim/controllers.py's")
-        self.grasp_cfg = G_.GraspConfig()
-        self.alignment = G_.RegisteredAlignment([w.scene for w in worlds], self.grasp_cfg)
-        self.jaw_open_rad = jaw_open_rad()
+        # --- routes, starts, grasp alignment (model.mission_start: as the CPU backend) -------------
+        ms = mission_start(self.worlds)
+        self.geoms, self.routes, self.parked, self.root_z = ms.geoms, ms.routes, ms.parked, ms.root_z
+        self.offset_xy = np.stack([ms.offset_xy[r] for r in ROBOTS], 1)             # (n, 2 robots, 2)
+        self.grasp_cfg, self.alignment, self.jaw_open_rad = ms.grasp_cfg, ms.alignment, ms.jaw_open_rad
         self.exec_cfg: dict | None = None
 
-        # --- model with batched per-world fields --------------------------------------------------
+        # --- model with batched per-world fields (warp_model) --------------------------------------
         scale = float(getattr(self.cfg, "fault_object_mass_scale", 1.0))
-        per_world = [world_model_fields(mjm, scene_models[w.scene], w, scale) for w in worlds]
-        self.model_fields = {f: np.stack([p[f] for p in per_world]) for f in BATCHED_FIELDS}
+        per_world = [WM.world_model_fields(mjm, scene_models[w.scene], w, scale) for w in worlds]
+        self.model_fields = {f: np.stack([p[f] for p in per_world]) for f in WM.BATCHED_FIELDS}
         with wp.ScopedDevice(dev):
-            self.m = mjw.put_model(mjm, batch_sizes={f: n for f in BATCHED_FIELDS})
-            for f in BATCHED_FIELDS:
+            self.m = mjw.put_model(mjm, batch_sizes={f: n for f in WM.BATCHED_FIELDS})
+            for f in WM.BATCHED_FIELDS:
                 getattr(self.m, f).assign(self.model_fields[f].astype(np.float32))
             self.solver_iterations = int(solver_iterations or C.WARP_SOLVER_ITERATIONS)
             self.box_box = box_box or C.WARP_BOX_BOX
             self.park_dz_m = float(C.WARP_PARK_DZ_M if park_dz_m is None else park_dz_m)
             if self.park_dz_m < 0.0:
                 raise ConfigError(f"backend warp: park_dz_m expected >= 0 (0 = no parking); found {self.park_dz_m}")
-            set_device_options(self.m, mjw, self.solver_iterations, self.box_box)
+            WM.set_device_options(self.m, mjw, self.solver_iterations, self.box_box)
             self.nconmax = int(nconmax or C.WARP_NCONMAX_PER_WORLD)
             self.njmax = int(njmax or C.WARP_NJMAX_PER_WORLD)
             self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
-        self._initial_state(start, syaw)
-        self._alloc(start, syaw)
+        self._initial_state()
+        self._alloc(ms)
         self.use_graph = (dev.startswith("cuda") if use_graph is None else bool(use_graph))
         self._graph_tick = self._graph_phys = self._graph_kin = None
         self.time_w = np.zeros(n)
@@ -334,17 +150,7 @@ class WarpBackend:
         self.compile_s: float | None = None       # first graph capture / first launch (kernel compile), set lazily
 
     # -- setup ------------------------------------------------------------------------------------
-    def _check_field_layout(self) -> None:
-        WK = self.WK
-        want = {"time_s": WK.F_TIME, "guider_x": WK.F_GX, "guider_y": WK.F_GY, "fetcher_x": WK.F_FX,
-                "fetcher_y": WK.F_FY, "guider_route_progress": WK.F_GPROG, "fetcher_route_progress": WK.F_FPROG,
-                "stator_contact": WK.F_STATOR, "jaw_contact": WK.F_JAW, "object_x": WK.F_OBJ,
-                "object_qw": WK.F_OBJQ, "separation_m": WK.F_SEP, "ee_x": WK.F_EE, "grasp_ref_x": WK.F_REF}
-        bad = {k: (v, self.fields.get(k)) for k, v in want.items() if self.fields.get(k) != v}
-        if bad or self.nfield != 23:
-            raise ConfigError(f"backend warp: snapshot layout (column: kernel, _core) mismatch {bad}; nfield {self.nfield}")
-
-    def _initial_state(self, start, syaw) -> None:
+    def _initial_state(self) -> None:
         """Per-world initial state by the CPU path (world.reset_mission_data) on the shared model."""
         from guidefetch.sim.world import reset_mission_data
 
@@ -366,13 +172,27 @@ class WarpBackend:
             self.d.mocap_pos.assign(self.mocap_pos0.astype(np.float32))
             self.d.mocap_quat.assign(self.mocap_quat0.astype(np.float32))
             # world-static geoms (the scene's pickup support): their global pose per world
-            xpos, xmat = static_geom_poses(mjm, self.model_fields["geom_pos"], self.model_fields["geom_quat"],
-                                           self.qpos0, self.mocap_pos0, self.mocap_quat0)
+            xpos, xmat = WM.static_geom_poses(mjm, self.model_fields["geom_pos"], self.model_fields["geom_quat"],
+                                              self.qpos0, self.mocap_pos0, self.mocap_quat0)
             self.geom_xpos0, self.geom_xmat0 = xpos, xmat
             self.d.geom_xpos.assign(xpos.astype(np.float32))
             self.d.geom_xmat.assign(xmat.astype(np.float32))
 
-    def _alloc(self, start, syaw) -> None:
+    def _model_ids(self, sep_geom: list[int]) -> ModelIds:
+        """The kernels' :class:`~guidefetch.sim.warp_kernels.ModelIds`, from :class:`ModelIndex`."""
+        wp, ix = self.wp, self.ix
+        ids = self.WK.ModelIds()
+        i32 = wp.int32
+        ids.obj_body, ids.obj_qadr, ids.obj_dadr = i32(ix.obj_body), i32(ix.obj_qadr), i32(ix.obj_dadr)
+        ids.ee_site, ids.grasp_ref_site = i32(ix.ee_site), i32(ix.grasp_ref_site)
+        ids.root_body = wp.vec2i(*(ix.root_body[r] for r in ROBOTS))
+        ids.root_mocap = wp.vec2i(*(ix.mocap[r] for r in ROBOTS))
+        ids.pad_body = wp.vec2i(*ix.gripper_body)
+        ids.jaw_act = i32(ix.gripper_act)
+        ids.sep_geom = wp.vec2i(*sep_geom)
+        return ids
+
+    def _alloc(self, ms: MissionStart) -> None:
         wp, n, ns, ix, WK = self.wp, self.nworld, self.nsub, self.ix, self.WK
         dev = self.device
         f64, i32 = wp.float64, wp.int32
@@ -380,39 +200,30 @@ class WarpBackend:
         def A(x, dt=f64):
             return wp.array(np.ascontiguousarray(x), dtype=dt, device=dev)
 
+        # setup-time constants (the kernels' "Model" arguments)
         self.wpts = A(self.routes.waypoints)
         self.cum = A(self.routes.cum_m)
         self.count = A(self.routes.count.astype(np.int32), i32)
         self.length = A(np.nan_to_num(self.routes.length_m, nan=0.0))
         self.offset = A(self.offset_xy)
-        stand = [C.GUIDER_STAND_Q_RAD, C.FETCHER_STAND_Q_RAD]
-        self.stand_q = A(np.array([[s[j] for j in ("hip", "thigh", "calf")] for s in stand]))
+        self.stand_q = A(np.stack([ms.stand_q[r] for r in ROBOTS]))
         self.leg_phase = A(ix.leg_phase)
-        self.leg_act = A(np.stack([ix.leg_act["guider"], ix.leg_act["fetcher"]]).astype(np.int32), i32)
+        self.leg_act = A(np.stack([ix.leg_act[r] for r in ROBOTS]).astype(np.int32), i32)
         self.arm_act = A(ix.arm_act.astype(np.int32), i32)
-        self.jaw_act = int(ix.gripper_act)
-        self.mocap_id = A(np.array([ix.mocap["guider"], ix.mocap["fetcher"]], np.int32), i32)
-        mjm, B, S, G = self.mjm, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_GEOM
-        kid = [ix.obj_body, _name(mjm, S, "fetcher_ee"), _name(mjm, S, "object_grasp_ref"),
-               _name(mjm, B, "guider_root"), _name(mjm, B, "fetcher_root"),
-               _name(mjm, B, "fetcher_gripper_stator"), _name(mjm, B, "fetcher_gripper_mover")]
-        assert len(kid) == WK.NKID
-        self.kid = A(np.array(kid, np.int32), i32)
-        self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
-        from mujoco_warp._src.types import ContactType
+        sep_g = WM.separation_geoms(self.mjm)
+        self.ids = self._model_ids(sep_g)
+        self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
+        self.par = WK.ControlParams()               # filled by set_executor_config
+        from mujoco_warp._src.types import ContactType    # not exported by mujoco_warp
 
         self._constraint_bit = int(ContactType.CONSTRAINT)
-        sep_g = [_name(mjm, G, g) for g in SEPARATION_GEOMS]
-        types = [int(mjm.geom_type[g]) for g in sep_g]
-        if types != [int(mujoco.mjtGeom.mjGEOM_BOX)] * 2:
-            raise ConfigError(f"backend warp: separation expects box geoms {SEPARATION_GEOMS}; found types {types}")
-        self.sep_geom = A(np.array(sep_g, np.int32), i32)
-        self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
-        xy0 = np.stack([start["guider"], start["fetcher"]], 1) + self.offset_xy
+        # controller, sync and snapshot state
+        self.pad = wp.zeros((n, 2), dtype=i32, device=dev)
+        xy0 = np.stack([ms.start_xy[r] for r in ROBOTS], 1) + self.offset_xy
         self.t_route = A(np.full((n, 2), -1, np.int32), i32)
         self.t_s = A(np.zeros((n, 2)))
         self.t_xy = A(xy0)
-        self.t_yaw = A(np.stack([syaw["guider"], syaw["fetcher"]], 1))
+        self.t_yaw = A(np.stack([ms.start_yaw[r] for r in ROBOTS], 1))
         self.travelled = A(np.zeros((n, 2)))
         self.phase = A(np.zeros((n, 2)))
         self.was_sync = A(np.zeros(n, np.int32), i32)
@@ -429,11 +240,12 @@ class WarpBackend:
         self.anchor_yaw = A(np.zeros(n))
         self.arm_key = A(self.alignment.keys)
         self.snap_dev = A(np.zeros((n, ns, self.nfield)))
-        self.cmd_dev = A(np.zeros((n, WK.NCMD)))
+        # the tick's commands: one H2D copy of (nworld,) Command from pinned host memory
+        self.cmd_dev = wp.zeros(n, dtype=WK.Command, device=dev)
         pinned = dev.startswith("cuda")
-        self.cmd_host = wp.zeros((n, WK.NCMD), dtype=f64, device="cpu", pinned=pinned)
+        self.cmd_host = wp.zeros(n, dtype=WK.Command, device="cpu", pinned=pinned)
         self.snap_host = wp.zeros((n, ns, self.nfield), dtype=f64, device="cpu", pinned=pinned)
-        self._cmd_np = self.cmd_host.numpy()        # zero-copy views of the pinned buffers
+        self._cmd_np = self.cmd_host.numpy()        # zero-copy views of the pinned buffers (a structured array)
         self._snap_np = self.snap_host.numpy()
         # d.overflow (per-world bitmask) comes back with every snapshot: a buffer overflow means
         # dropped contacts or constraints, i.e. wrong physics, so it stops the run (tick)
@@ -446,37 +258,40 @@ class WarpBackend:
         # contacts live in ONE pool of nconmax x nworld shared by all worlds; mujoco_warp flags every
         # world when the pool overflows, so those flags name no culprit world
         self._overflow_pool = int(OT.BROADPHASE) | int(OT.NARROWPHASE)
-        self.par = A(np.zeros(WK.NPAR))
 
-    def _params(self) -> np.ndarray:
-        WK, cfg, g = self.WK, self.cfg, self.exec_cfg
+    def control_params(self) -> ControlParams:
+        """The kernels' :class:`~guidefetch.sim.warp_kernels.ControlParams` for the executor config
+        set by :meth:`set_executor_config`."""
+        wp, cfg, g = self.wp, self.cfg, self.exec_cfg
         if g is None:
             raise ConfigError("backend warp: set_executor_config(gates) must be called before stabilize()/tick()")
-        p = np.zeros(WK.NPAR)
-        p[WK.P_SPEED0] = 0.0 if getattr(cfg, "fault_guider_blocked", False) else cfg.guider_speed_mps
-        p[WK.P_SPEED1] = cfg.fetcher_speed_mps
-        p[WK.P_BLEND] = cfg.turn_blend_m
-        p[WK.P_YAWRATE] = cfg.yaw_rate_rps
-        p[WK.P_TURNTOL] = 0.05                      # RouteTransport default turn_tol_rad
-        p[WK.P_DT] = self.dt_s
-        p[WK.P_ROOTZ0], p[WK.P_ROOTZ1] = self.root_z["guider"], self.root_z["fetcher"]
-        p[WK.P_STRIDE] = cfg.gait_stride_m
-        p[WK.P_THIGH_AMP] = cfg.gait_thigh_amp_rad
-        p[WK.P_CALF_AMP] = cfg.gait_calf_amp_rad
-        p[WK.P_STAGE_S], p[WK.P_APPROACH_S], p[WK.P_LIFT_S] = g["stage_s"], g["approach_s"], g["lift_s"]
-        p[WK.P_CLOSE_S] = self.grasp_cfg.close_s
-        p[WK.P_JAW_OPEN] = self.jaw_open_rad
-        p[WK.P_JAW_CLOSED] = C.GRIPPER_RANGE_RAD[1]
-        p[WK.P_FAULT_OPEN] = float(bool(getattr(cfg, "fault_gripper_never_closes", False)))
-        p[WK.P_SEP_CUTOFF] = SEPARATION_CUTOFF_M
-        p[WK.P_PARK_DZ] = self.park_dz_m
-        p[WK.P_OBJ_QADR] = self.ix.obj_qadr
+        p = self.WK.ControlParams()
+        f64 = wp.float64
+        p.dt = f64(self.dt_s)
+        p.speed = wp.vec2d(0.0 if getattr(cfg, "fault_guider_blocked", False) else cfg.guider_speed_mps,
+                           cfg.fetcher_speed_mps)
+        p.root_z = wp.vec2d(*(self.root_z[r] for r in ROBOTS))
+        p.turn_blend = f64(cfg.turn_blend_m)
+        p.yaw_rate = f64(cfg.yaw_rate_rps)
+        p.turn_tol = f64(0.05)                      # RouteTransport default turn_tol_rad
+        p.stride = f64(cfg.gait_stride_m)
+        p.thigh_amp = f64(cfg.gait_thigh_amp_rad)
+        p.calf_amp = f64(cfg.gait_calf_amp_rad)
+        p.stage_s, p.approach_s, p.lift_s = f64(g["stage_s"]), f64(g["approach_s"]), f64(g["lift_s"])
+        p.close_s = f64(self.grasp_cfg.close_s)
+        p.jaw_open = f64(self.jaw_open_rad)
+        p.jaw_closed = f64(C.GRIPPER_RANGE_RAD[1])
+        p.fault_open = wp.bool(bool(getattr(cfg, "fault_gripper_never_closes", False)))
+        p.sep_cutoff = f64(SEPARATION_CUTOFF_M)
+        p.park_dz = f64(self.park_dz_m)
         return p
 
     def set_executor_config(self, gate_cfg: dict) -> None:
-        """Phase durations the controllers interpolate over (owned by the Rust gate config)."""
+        """Phase durations the controllers interpolate over (owned by the Rust gate config). The
+        tick graphs hold the parameters by value: any captured before are captured again."""
         self.exec_cfg = gate_cfg
-        self.par.assign(self._params())
+        self.par = self.control_params()
+        self._graph_tick = self._graph_kin = None
 
     def route_end_xy(self) -> np.ndarray:
         return self.routes.end_xy
@@ -495,38 +310,56 @@ class WarpBackend:
         wp, WK, d, n, ns = self.wp, self.WK, self.d, self.nworld, self.nsub
         wp.copy(self.cmd_dev, self.cmd_host)
         wp.launch(WK.control_tick, dim=(n, 2), inputs=[
-            self.cmd_dev, self.par, self.wpts, self.cum, self.count, self.length, self.offset, self.stand_q,
-            self.leg_phase, self.leg_act, self.arm_act, self.jaw_act, self.arm_key, self.snap_dev, ns,
+            # Model:
+            self.par, self.ids, ns, self.wpts, self.cum, self.count, self.length, self.offset, self.stand_q,
+            self.leg_phase, self.leg_act, self.arm_act,
+            # Data in:
+            d.qpos,
+            # In:
+            self.cmd_dev, self.arm_key, self.snap_dev,
+            # Data out:
+            d.ctrl,
+            # Out:
             self.t_route, self.t_s, self.t_xy, self.t_yaw, self.travelled, self.phase, self.was_sync,
-            self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, d.qpos,
-            self.mocap_seq, self.progress, d.ctrl])
-        snap_in, contacts_in = self._snapshot_inputs(), self._contact_inputs()
+            self.sync_rel, self.sync_q, self.was_active, self.frozen_qpos, self.mocap_seq, self.progress])
+        model, kin = self._snapshot_model(), self._snapshot_kinematics()
+        contacts = self._contact_inputs()
         for k in range(ns):
-            wp.launch(WK.substep_begin, dim=n, inputs=[self.cmd_dev, self.mocap_seq, self.mocap_id, k,
-                                                       self.frozen_qpos, d.qpos, d.qvel, d.mocap_pos, d.mocap_quat,
-                                                       *snap_in, self.was_active, self.frozen_qvel,
-                                                       self.frozen_qacc, d.qacc_warmstart, self.snap_dev])
+            wp.launch(WK.substep_begin, dim=n, inputs=[
+                *model,                                                     # Model
+                *kin,                                                       # Data in
+                k, self.cmd_dev, self.mocap_seq, self.progress, self.clock, self.anchor, self.anchor_yaw,
+                self.frozen_qpos, self.frozen_qvel, self.frozen_qacc,       # In
+                d.qpos, d.qvel, d.qacc_warmstart, d.mocap_pos, d.mocap_quat,  # Data out
+                self.pad, self.was_active, self.snap_dev])                  # Out
             if physics:
                 self.mjw.step(self.m, d)
-            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts_in)
-        wp.launch(WK.tick_finish, dim=n, inputs=[self.cmd_dev, *snap_in, self.t_yaw, self.sync_rel, self.sync_q,
-                                                 self.ix.obj_qadr, self.ix.obj_dadr, ns, d.qpos, d.qvel,
-                                                 self.snap_dev, d.qacc_warmstart, self.frozen_qvel, self.frozen_qacc])
-        wp.launch(WK.advance_clock, dim=n, inputs=[self.cmd_dev, self.clock, self.par, ns])
+            wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=contacts)
+        wp.launch(WK.tick_finish, dim=n, inputs=[
+            self.par, self.ids, ns, self.sep_half,                          # Model
+            *kin, d.qacc_warmstart,                                         # Data in
+            self.cmd_dev, self.mocap_seq, self.progress, self.clock, self.t_yaw, self.sync_rel, self.sync_q,  # In
+            d.qpos, d.qvel,                                                 # Data out
+            self.pad, self.snap_dev, self.anchor, self.anchor_yaw, self.frozen_qvel, self.frozen_qacc])  # Out
+        wp.launch(WK.advance_clock, dim=n, inputs=[self.par, ns, self.cmd_dev, self.clock])
         wp.copy(self.snap_host, self.snap_dev)
         wp.copy(self.overflow_host, d.overflow)
 
-    def _snapshot_inputs(self) -> list:
-        """The arrays the snapshot-row kernels read (``_snapshot_row``'s arguments after ``cmd``)."""
+    def _snapshot_model(self) -> list:
+        """The snapshot-row kernels' ``# Model:`` arguments (``_snapshot_row``'s)."""
+        return [self.par, self.ids, self.sep_half]
+
+    def _snapshot_kinematics(self) -> list:
+        """The snapshot-row kernels' ``# Data in:`` arguments: the step's kinematics."""
         d = self.d
-        return [d.xpos, d.xquat, d.site_xpos, self.kid, self.pad, d.geom_xpos, d.geom_xmat, self.sep_geom,
-                self.sep_half, self.progress, self.clock, self.par, self.mocap_seq, self.anchor, self.anchor_yaw]
+        return [d.xpos, d.xquat, d.site_xpos, d.geom_xpos, d.geom_xmat]
 
     def _contact_inputs(self) -> list:
         """``pad_contacts``' arguments."""
         d = self.d
-        return [d.nacon, d.contact.geom, d.contact.worldid, d.contact.type, self.m.geom_bodyid, self.kid,
-                self._constraint_bit, self.pad]
+        return [self.ids, self.m.geom_bodyid, self._constraint_bit,
+                d.nacon, d.contact.geom, d.contact.worldid, d.contact.type,
+                self.pad]
 
     def _capture(self, fn):
         wp = self.wp
@@ -580,25 +413,30 @@ class WarpBackend:
         # every world's anchor row (stepping.rigid_rows): the settled state and its contacts
         d, WK = self.d, self.WK
         with wp.ScopedDevice(self.device):
-            settle = np.zeros((self.nworld, WK.NCMD))
-            settle[:, WK.CMD_ACTIVE] = settle[:, WK.CMD_PHYS] = 1.0
+            settle = wp.zeros(self.nworld, dtype=WK.Command, device="cpu")
+            rows = settle.numpy()
+            rows["active"] = rows["phys"] = True
+            settle_dev = wp.clone(settle, device=self.device)
             wp.launch(WK.pad_contacts, dim=d.naconmax, inputs=self._contact_inputs())
             wp.launch(WK.settled_anchor, dim=self.nworld, inputs=[
-                *self._snapshot_inputs(), self.t_yaw, wp.array(settle, dtype=wp.float64), self.snap_dev, d.qvel,
-                d.qacc_warmstart, self.frozen_qvel, self.frozen_qacc])
+                *self._snapshot_model(),                                    # Model
+                *self._snapshot_kinematics(), d.qvel, d.qacc_warmstart,     # Data in
+                settle_dev, self.mocap_seq, self.progress, self.clock, self.t_yaw,  # In
+                self.pad, self.snap_dev, self.anchor, self.anchor_yaw, self.frozen_qvel, self.frozen_qacc])  # Out
             wp.synchronize_device(self.device)
 
     def _pack_commands(self, commands: dict[str, np.ndarray], adv: np.ndarray | None = None,
                        phys: np.ndarray | None = None) -> None:
-        c, WK = self._cmd_np, self.WK
+        """The executor's commands into the pinned ``Command`` rows the tick copies up."""
+        c = self._cmd_np
         adv = commands["active"] if adv is None else adv
         phys = adv if phys is None else phys
-        c[:, 0:2] = commands["mode"]
-        c[:, 2:4] = commands["route"]
-        c[:, 4:6] = commands["mode_elapsed_s"]
-        c[:, WK.CMD_ACTIVE] = adv
-        c[:, WK.CMD_SYNC] = commands["sync_object"]
-        c[:, WK.CMD_PHYS] = phys
+        c["mode"] = commands["mode"]
+        c["route"] = commands["route"]
+        c["elapsed"] = commands["mode_elapsed_s"]
+        c["active"] = adv
+        c["phys"] = phys
+        c["sync"] = commands["sync_object"]
 
     def _align(self, fetcher_mode: np.ndarray) -> None:
         """Registered-pose alignment of the worlds whose fetcher has just stopped (STAGE), on the
@@ -696,7 +534,7 @@ class WarpBackend:
         wp = self.wp
         out = wp.zeros(self.nworld, dtype=wp.float64, device=self.device)
         wp.launch(self.WK.separation_now, dim=self.nworld, device=self.device,
-                  inputs=[self.d.geom_xpos, self.d.geom_xmat, self.sep_geom, self.sep_half, self.par, out])
+                  inputs=[*self._snapshot_model(), self.d.geom_xpos, self.d.geom_xmat, out])
         return out.numpy()
 
     def solver_niter(self) -> np.ndarray:
