@@ -10,6 +10,8 @@ model copy and initial state once, before stabilization.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import mujoco
 import mujoco.rollout
 import numpy as np
@@ -19,6 +21,9 @@ from guidefetch.sim import controllers as K
 from guidefetch.sim.backend import WorldSpec
 from guidefetch.sim.model import ModelIndex, apply_world_model, build_mission_model, mission_start
 from guidefetch.vocab import NFIELD, ROBOTS, SNAPSHOT_FIELDS, Mode
+
+if TYPE_CHECKING:
+    from guidefetch.sim.policy import NavPolicy
 
 SPEC_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 SPEC_MOCAP = int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
@@ -79,7 +84,7 @@ class CpuBackend:
         for g in self.gait.values():
             if hasattr(g, "LEG_PHASE"):
                 g.LEG_PHASE = ix.leg_phase
-        self.nav = None
+        self.nav: NavPolicy | None = None
         if gait.startswith("policy"):
             self._init_nav(gait, geoms)
 
@@ -104,8 +109,8 @@ class CpuBackend:
             self.mocap_pos[:, k, 2] = self.root_z[r]
             self.mocap_quat[:, k] = K.yaw_to_quat(self.transport[r].yaw)
         self.time_w = np.zeros(n)
-        self.sync_rel = None
-        self.last_snapshot = None
+        self.sync_rel: np.ndarray | None = None
+        self.last_snapshot: np.ndarray | None = None
         self.active = np.ones(n, dtype=bool)
         self.fields = {f: i for i, f in enumerate(SNAPSHOT_FIELDS)}
         self.nfield = NFIELD
@@ -138,6 +143,7 @@ class CpuBackend:
 
     def _nav_step(self, mode: np.ndarray, route: np.ndarray) -> None:
         nav = self.nav
+        assert nav is not None, "_nav_step runs only with a navigation policy loaded"
         active = (mode == Mode.NAVIGATE) & ~self.parked
         started = active & (route != self.nav_route)
         if started.any():
@@ -334,6 +340,7 @@ class CpuBackend:
         v0 = 1 + self.models[0].nq + ix.obj_dadr
         ee_a = ix.sensors["ee_pos"][0]
         new = sync & ~self._was_sync[idx]
+        assert self.last_snapshot is not None and self.sync_rel is not None, "the object sync follows a first tick"
         if new.any():
             w = idx[new]
             prev = self.last_snapshot[w, -1]
