@@ -13,7 +13,7 @@ Paper §4.3, one class per controller:
   warp kernel ``control_tick`` is its port.
 
 Nothing here loops over worlds; per-world data are arrays shaped ``(nworld, ...)``.
-The warp backend implements the same controllers as kernels (``sim/backend_warp.py``).
+The warp backend implements the same controllers as kernels (``sim/warp_kernels.py``).
 """
 from __future__ import annotations
 

@@ -195,7 +195,7 @@ def name_id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     """Index of the ``kind`` element named ``name`` in ``m``; KeyError naming it if there is none."""
     i = mujoco.mj_name2id(m, kind, name)
     if i < 0:
-        raise KeyError(f"model {m.names[:20]!r}...: no {kind.name} named {name!r}")
+        raise KeyError(f"model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
     return i
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from guidefetch.sim import constants as C
 from guidefetch.sim.objects import inertia_kgm2
+from guidefetch.sim.model import name_id
 from guidefetch.sim.registry import scene_geometry
 from guidefetch.sim.robots import LEGS, stand_height_m, yaw_quat
 
@@ -24,20 +25,13 @@ GRIPPER_GEOMS = (tuple(f"fetcher_stator_{k}" for k in C.GRIPPER_STATOR_BOXES_M)
 FRICTION_GEOMS = OBJECT_GEOMS + GRIPPER_GEOMS + ("pickup_support",)
 
 
-def _id(m, kind, name) -> int:
-    i = mujoco.mj_name2id(m, kind, name)
-    if i < 0:
-        raise KeyError(f"model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
-    return i
-
-
 def apply_perturbation_to_model(model: mujoco.MjModel, rec: dict) -> None:
     """Object mass/inertia and contact friction from the perturbation record (in place)."""
-    b = _id(model, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
+    b = name_id(model, mujoco.mjtObj.mjOBJ_BODY, "handled_cup")
     model.body_mass[b] = rec["object_mass_kg"]
     model.body_inertia[b] = inertia_kgm2(rec["object_mass_kg"])
     for g in FRICTION_GEOMS:
-        model.geom_friction[_id(model, mujoco.mjtObj.mjOBJ_GEOM, g), 0] = rec["friction"]
+        model.geom_friction[name_id(model, mujoco.mjtObj.mjOBJ_GEOM, g), 0] = rec["friction"]
     # body_invweight0 (constraint regularization) depends on mass; stale values destabilize contacts
     # when the mass changes a lot (e.g. the 1000x-heavier test object)
     mujoco.mj_setConst(model, mujoco.MjData(model))
@@ -52,22 +46,22 @@ def object_spawn_pose(scene: str, rec: dict | None = None) -> tuple[np.ndarray, 
 
 
 def set_root(model, data, robot: str, x: float, y: float, yaw: float) -> None:
-    mid = model.body_mocapid[_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{robot}_root")]
+    mid = model.body_mocapid[name_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{robot}_root")]
     data.mocap_pos[mid] = (x, y, stand_height_m(robot))
     data.mocap_quat[mid] = yaw_quat(yaw)
 
 
 def joint_qadr(model, name: str) -> int:
-    return int(model.jnt_qposadr[_id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])
+    return int(model.jnt_qposadr[name_id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])
 
 
 def set_arm(model, data, q6, jaw_rad: float) -> None:
     """Arm joints, the gripper's jaw and their actuator targets."""
     for n, q in zip(C.ARM_JOINT_NAMES, q6):
         data.qpos[joint_qadr(model, f"fetcher_{n}")] = q
-        data.ctrl[_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"fetcher_{n}")] = q
+        data.ctrl[name_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"fetcher_{n}")] = q
     data.qpos[joint_qadr(model, "fetcher_jointGripper")] = jaw_rad
-    data.ctrl[_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "fetcher_gripper")] = jaw_rad
+    data.ctrl[name_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "fetcher_gripper")] = jaw_rad
 
 
 def reset_mission_data(model, data, scene: str, schedule: str, rec: dict | None = None) -> None:
@@ -85,7 +79,7 @@ def reset_mission_data(model, data, scene: str, schedule: str, rec: dict | None 
         for leg, _, _ in LEGS:
             for j in ("hip", "thigh", "calf"):
                 data.qpos[joint_qadr(model, f"{robot}_{leg}_{j}_joint")] = q[j]
-                data.ctrl[_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{robot}_{leg}_{j}")] = q[j]
+                data.ctrl[name_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{robot}_{leg}_{j}")] = q[j]
     from guidefetch.sim.robots import jaw_open_rad
 
     set_arm(model, data, C.ARM_STOW_Q_RAD, jaw_open_rad())
