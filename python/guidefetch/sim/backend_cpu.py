@@ -340,8 +340,8 @@ class CpuBackend:
         v0 = 1 + self.models[0].nq + ix.obj_dadr
         ee_a = ix.sensors["ee_pos"][0]
         new = sync & ~self._was_sync[idx]
-        assert self.last_snapshot is not None and self.sync_rel is not None, "the object sync follows a first tick"
         if new.any():
+            assert self.last_snapshot is not None, "a world starts its object sync after a simulated tick"
             w = idx[new]
             prev = self.last_snapshot[w, -1]
             rel = prev[:, F["object_x"]:F["object_z"] + 1] - prev[:, F["ee_x"]:F["ee_z"] + 1]
