@@ -57,8 +57,27 @@ class ControllerConfig:
     fault_object_mass_scale: float = 1.0       # multiplies the perturbed object mass and inertia
     fault_guider_blocked: bool = False         # the guider's transport never advances
 
+    def __post_init__(self) -> None:
+        from guidefetch.configs import check_controller
+
+        check_controller(self)   # ConfigError naming the field; numbers become floats
+
     def to_json(self) -> dict:
+        """Every field by name: the record's ``config.controller``."""
         return dataclasses.asdict(self)
+
+    @classmethod
+    def from_json(cls, obj: dict | str) -> "ControllerConfig":
+        """From a dict or JSON text naming any subset of the fields (e.g. a record's
+        ``config.controller``); unknown names and bad values raise ``ConfigError``."""
+        from guidefetch.configs import from_json_fields
+
+        return from_json_fields(cls, obj, "controller")
+
+    def __repr__(self) -> str:   # only what differs from the defaults
+        from guidefetch.configs import compact_repr
+
+        return compact_repr(self)
 
 
 class RouteTable:

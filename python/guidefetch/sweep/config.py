@@ -42,8 +42,6 @@ import re
 import tomllib
 from pathlib import Path
 
-import numpy as np
-
 from guidefetch.errors import ConfigError
 from guidefetch.runs import PROVENANCES, SCENES, SCHEDULES, Episode, episode_list, parse_seeds
 
@@ -123,11 +121,12 @@ def make_variant(overrides: dict, defaults: dict | None = None) -> Variant:
 
 
 def check_gates(gates: dict, where: str) -> None:
-    """Run the executor's own validation of a full gate config (one source of truth for ranges)."""
-    from guidefetch import _core
+    """Run the executor's own validation of a full gate config (one source of truth for ranges;
+    ``guidefetch.configs.validate_gates``, which ``GateConfig`` uses too)."""
+    from guidefetch.configs import validate_gates
 
     try:
-        _core.Executor([], [], [], [], [], json.dumps(gates), np.zeros((0, len(_core.ROUTES), 2)), 0.005)
+        validate_gates(gates)
     except ConfigError as e:
         raise ConfigError(f"{where}: {e}") from None
 
