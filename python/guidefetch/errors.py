@@ -51,3 +51,8 @@ class BackendUnavailable(GuideFetchError, RuntimeError):
 
 class BackendError(GuideFetchError, RuntimeError):
     """A simulation backend hit a condition that makes its physics wrong (e.g. a buffer overflow)."""
+
+
+class PlannerError(GuideFetchError, RuntimeError):
+    """A plan source (a planner given to :class:`guidefetch.Experiment`) raised or returned
+    something other than the raw plan text; the message names the planner and the episode."""

@@ -74,13 +74,15 @@ def scripted_plans(episodes: list[Episode]) -> dict[tuple, PlanOutcome]:
     return out
 
 
-def online_plans(episodes: list[Episode], llm_config: dict | None) -> dict[tuple, PlanOutcome]:
-    """Fresh online plans (no fallback, no replay), all instantiated before the batch starts."""
+def online_plans(episodes: list[Episode], llm_config, progress: bool = True) -> dict[tuple, PlanOutcome]:
+    """Fresh online plans (no fallback, no replay), all instantiated before the batch starts.
+    ``llm_config``: a ``ClientConfig`` (e.g. ``guidefetch.LLMConfig``) or a dict of its fields."""
     from guidefetch.llm.provenance import instantiate_online_plans
 
     if not episodes:
         return {}
-    outcomes = instantiate_online_plans([(e.scene, e.seed, e.schedule) for e in episodes], llm_config or {})
+    outcomes = instantiate_online_plans([(e.scene, e.seed, e.schedule) for e in episodes], llm_config or {},
+                                        progress=progress)
     out = {}
     for e, o in zip(episodes, outcomes):
         compiled = o.compiled or (_core.compile_plan(json.dumps(o.normalized), e.schedule) if o.accepted else "")
@@ -144,30 +146,34 @@ class RunGroup:
 
 
 def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "cpu", resume: bool = False,
-              llm_config: dict | None = None, controller: ControllerConfig | None = None,
+              llm_config=None, controller: ControllerConfig | None = None,
               gate_overrides: dict | None = None, progress: bool = True, backend_kw: dict | None = None,
-              perturbation_scale: float = 1.0, stepping: str = "event") -> dict:
+              perturbation_scale: float = 1.0, stepping: str = "event", planner=None) -> dict:
     """Run ``episodes`` as one batch into ``out_dir``; return a summary dict.
 
     ``perturbation_scale`` multiplies the paper's perturbation bounds (``sim/perturb.py``); 1 is
     the paper's configuration. It is part of the run's configuration (a resume must match it).
     ``stepping``: ``"event"`` (physics only in the manipulation windows) or ``"full"`` (every
-    tick by physics, the reference); ``sim/stepping.py``."""
+    tick by physics, the reference); ``sim/stepping.py``. ``llm_config``: a ``ClientConfig``
+    (used as is) or a dict of its fields (resolved with the environment, as the CLI does).
+    ``planner``: the plan source of the ``online`` episodes (``guidefetch.planners``; None: the
+    LLM of ``llm_config``)."""
     return run_groups([RunGroup(list(episodes), Path(out_dir), float(perturbation_scale))], backend=backend,
                       resume=resume, llm_config=llm_config, controller=controller, gate_overrides=gate_overrides,
-                      progress=progress, backend_kw=backend_kw, stepping=stepping)[0]
+                      progress=progress, backend_kw=backend_kw, stepping=stepping, planner=planner)[0]
 
 
 def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = False,
-               llm_config: dict | None = None, controller: ControllerConfig | None = None,
+               llm_config=None, controller: ControllerConfig | None = None,
                gate_overrides: dict | None = None, progress: bool = True,
-               backend_kw: dict | None = None, stepping: str = "event") -> list[dict]:
+               backend_kw: dict | None = None, stepping: str = "event", planner=None) -> list[dict]:
     """Run several run directories (e.g. the perturbation scales of a sweep) as ONE batch: one
     backend, one executor, every world of every group stepped together; each record goes to its
     group's store the moment its episode ends. Returns one summary per group; the simulation
     statistics (``build_s``, ``loop_s``, ``ticks``, ``world_steps``, ``wall_s``) are the whole
     batch's and are repeated in every group's summary. Plans are made once per episode key: the
-    groups of one batch share them (an online plan is requested once for all scales)."""
+    groups of one batch share them (an online plan is requested once for all scales).
+    ``llm_config`` and ``planner``: as :func:`run_batch`."""
     from guidefetch.sim.perturb import perturbation, scale_problem
 
     dirs = [Path(g.out_dir).resolve() for g in groups]
@@ -178,8 +184,8 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
         if problem:
             raise ConfigError(f"{g.out_dir}: {problem}")
         if RecordStore(Path(g.out_dir)).path.exists() and not resume:
-            raise ConfigError(f"{RecordStore(Path(g.out_dir)).path} exists: pass --resume to continue that run, "
-                              "or choose a new --out")
+            raise ConfigError(f"{RecordStore(Path(g.out_dir)).path} exists: pass --resume (Python API: "
+                              "resume=True) to continue that run, or choose a new --out")
     controller = controller or ControllerConfig()
     from guidefetch.sim.stepping import check_stepping
 
@@ -188,7 +194,13 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
     version = code_version()
     from guidefetch.llm.config import ClientConfig
 
-    llm = ClientConfig.resolve(**(llm_config or {})).plan_source()
+    client = llm_config if isinstance(llm_config, ClientConfig) else ClientConfig.resolve(**(llm_config or {}))
+    if planner is not None:
+        from guidefetch.planners import LLMPlanner, plan_source
+
+        if isinstance(planner, LLMPlanner):      # the built-in LLM keeps its own batch path
+            client, planner = planner.config, None
+    llm = client.plan_source() if planner is None else plan_source(planner, client.templates)
     with contextlib.ExitStack() as stack:
         items, summaries = [], []
         for g in groups:
@@ -215,7 +227,13 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
         t_plan = time.perf_counter()
         eps = list({it.e.key: it.e for it in items}.values())
         plans = scripted_plans([e for e in eps if e.provenance == "scripted"])
-        plans |= online_plans([e for e in eps if e.provenance == "online"], llm_config)
+        online = [e for e in eps if e.provenance == "online"]
+        if planner is None:
+            plans |= online_plans(online, client, progress)
+        else:
+            from guidefetch.planners import plan_episodes
+
+            plans |= plan_episodes(online, planner, client.templates, progress)
         plan_s = time.perf_counter() - t_plan
         t0 = time.perf_counter()
         sim = [it for it in items if plans[it.e.key].accepted]
