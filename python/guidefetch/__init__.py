@@ -3,11 +3,22 @@
 plan → validate → compile → execute (gates, state machines) → record → analyze.
 The Rust core lives in ``guidefetch._core``; ``guidefetch.sim`` steps the worlds,
 ``guidefetch.llm`` instantiates online plans, ``guidefetch.analysis`` makes the tables.
+
+The research API (``docs/API.md``): :class:`Experiment` → :meth:`Experiment.run` → :class:`Run`
+(``records``, ``tables()``, ``summary()``), :func:`load_run`; typed configurations
+:class:`GateConfig`, :class:`ControllerConfig`, :class:`LLMConfig`; plan sources
+:class:`PlanRequest`, :class:`Planner`, :class:`FunctionPlanner`, :class:`ScriptedPlanner`,
+:class:`LLMPlanner`. They are imported on first use, so ``import guidefetch`` stays light.
 """
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from guidefetch import _core
 from guidefetch.errors import (
     ConfigError,
     GuideFetchError,
+    PlannerError,
     PlanParseError,
     PlanValidationError,
     RecordError,
@@ -15,12 +26,49 @@ from guidefetch.errors import (
     ShapeError,
 )
 
+if TYPE_CHECKING:
+    from guidefetch.api import Experiment, Run, load_run
+    from guidefetch.configs import GateConfig, LLMConfig
+    from guidefetch.planners import (FunctionPlanner, LLMPlanner, Planner, PlanRequest, RegistryView,
+                                     ScriptedPlanner)
+    from guidefetch.sim.controllers import ControllerConfig
+
 __version__ = _core.__version__
 SCENES = ("home", "supermarket", "hospital")
 SCHEDULES = ("sequential", "parallel")
 PROVENANCES = ("scripted", "online")
 
+# public name -> module that defines it (imported lazily, PEP 562)
+_LAZY = {
+    "Experiment": "guidefetch.api", "Run": "guidefetch.api", "load_run": "guidefetch.api",
+    "GateConfig": "guidefetch.configs", "LLMConfig": "guidefetch.configs",
+    "ControllerConfig": "guidefetch.sim.controllers",
+    "PlanRequest": "guidefetch.planners", "Planner": "guidefetch.planners", "FunctionPlanner": "guidefetch.planners",
+    "ScriptedPlanner": "guidefetch.planners", "LLMPlanner": "guidefetch.planners",
+    "RegistryView": "guidefetch.planners",
+}
+
+
+_SUBMODULES = ("api", "configs", "planners")
+
+
+def __getattr__(name: str) -> Any:
+    import importlib
+
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f"guidefetch.{name}")
+    raise AttributeError(f"module 'guidefetch' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY) | set(_SUBMODULES))
+
+
 __all__ = [
-    "ConfigError", "GuideFetchError", "PlanParseError", "PlanValidationError", "RecordError",
-    "RegistryError", "ShapeError", "SCENES", "SCHEDULES", "PROVENANCES", "__version__",
+    "ConfigError", "GuideFetchError", "PlannerError", "PlanParseError", "PlanValidationError", "RecordError",
+    "RegistryError", "ShapeError", "SCENES", "SCHEDULES", "PROVENANCES", "__version__", *_LAZY,
 ]

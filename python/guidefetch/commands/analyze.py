@@ -1,4 +1,6 @@
-"""``guidefetch analyze runs/NAME [runs/OTHER ...]``: the paper's tables and figures from run records."""
+"""``guidefetch analyze runs/NAME [runs/OTHER ...]``: the paper's tables and figures from run records.
+
+A thin wrapper over the Python API: ``guidefetch.load_run(paths).analyze(...)`` (``docs/API.md``)."""
 from __future__ import annotations
 
 import argparse
@@ -23,12 +25,11 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from guidefetch.analysis.config import DEFAULT_SEED
     from guidefetch.analysis.render import to_markdown
-    from guidefetch.analysis.report import analyze
+    from guidefetch.api import load_run
 
-    res = analyze(args.runs, out_dir=args.out, seed=DEFAULT_SEED if args.seed is None else args.seed,
-                  with_figures=not args.no_figures, episodes=args.episode, stills=not args.no_stills)
+    res = load_run(args.runs).analyze(args.out, seed=args.seed, figures=not args.no_figures, episodes=args.episode,
+                                      stills=not args.no_stills)
     if args.json:
         print(json.dumps(res.summary(), indent=1, allow_nan=False))
         return 0

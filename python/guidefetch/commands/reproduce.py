@@ -1,4 +1,7 @@
-"""``guidefetch reproduce``: the paper's episode set (or any subset) as one batched launch."""
+"""``guidefetch reproduce``: the paper's episode set (or any subset) as one batched launch.
+
+A thin wrapper over the Python API: the flags make a :class:`guidefetch.Experiment`, whose ``run``
+writes the records (``docs/API.md``)."""
 from __future__ import annotations
 
 import json
@@ -46,19 +49,12 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from guidefetch.errors import ConfigError
-    from guidefetch.runs import episode_list
-    from guidefetch.sim.runner import run_batch
+    """Argument parsing → :class:`guidefetch.api.Experiment` → ``run``; prints the summary."""
+    from guidefetch.api import Experiment
+    from guidefetch.configs import GateConfig, LLMConfig
+    from guidefetch.sim.controllers import ControllerConfig
 
-    episodes = episode_list(args.scenes, args.seeds, args.provenance, args.schedules)
-    from guidefetch.sim.perturb import scale_problem
-
-    if scale_problem(args.perturbation_scale):
-        raise ConfigError(f"--perturbation-scale: {scale_problem(args.perturbation_scale)}")
-    try:
-        gates = json.loads(args.gates) if args.gates else None
-    except ValueError as e:
-        raise ConfigError(f"--gates: expected a JSON object; found {args.gates!r} ({e})") from None
+    gates = GateConfig.from_json(args.gates) if args.gates else None
     llm = {k: v for k, v in (("endpoint", args.endpoint), ("model", args.model), ("api", args.api),
                              ("max_attempts", args.llm_max_attempts), ("concurrency", args.llm_concurrency),
                              ("templates", args.templates))
@@ -70,16 +66,14 @@ def run(args) -> int:
 
         llm |= ClientConfig.protocol_overrides(args.protocol, args.llm_max_attempts,
                                                False if args.no_schema else None)
-    from guidefetch.sim.controllers import ControllerConfig
-
-    kw = {"nthread": args.threads} if args.backend == "cpu" else {}
-    summary = run_batch(episodes, args.out, backend=args.backend, resume=args.resume, llm_config=llm,
-                        controller=ControllerConfig(gait=args.gait), gate_overrides=gates,
-                        progress=not args.no_progress, backend_kw=kw,
-                        perturbation_scale=args.perturbation_scale, stepping=args.stepping)
-    from guidefetch.runs import RecordStore
-
-    recs = [r for r in RecordStore(args.out).read()]
+    exp = Experiment(scenes=args.scenes, seeds=args.seeds, schedules=args.schedules, provenance=args.provenance,
+                     backend=args.backend, gates=gates, controller=ControllerConfig(gait=args.gait),
+                     llm=LLMConfig.from_env(**llm), stepping=args.stepping,
+                     perturbation_scale=args.perturbation_scale,
+                     threads=args.threads if args.backend == "cpu" else None)
+    result = exp.run(args.out, resume=args.resume, progress=not args.no_progress)
+    summary = dict(result.batch or {})
+    recs = result.raw_records()
     summary["success"] = sum(bool(r["success"]) for r in recs)
     summary["records"] = len(recs)
     online = [r for r in recs if r["provenance"] == "online"]

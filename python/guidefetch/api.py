@@ -1,0 +1,566 @@
+"""The Python API for research: describe an experiment, run it, get its records and tables as polars.
+
+>>> import guidefetch as gf
+>>> exp = gf.Experiment(scenes="home", seeds=2, gates=gf.GateConfig(tilt_max_deg=10.0))
+>>> run = exp.run("runs/tilt10")                # resumable: run(..., resume=True) continues it
+>>> run.records.select("episode_id", "success", "first_failed_gate", "lift.max_tilt_deg")
+>>> run.tables()["table2_makespan_scripted"]
+>>> gf.load_run("runs/tilt10").summary()
+
+:class:`Experiment` is the episode set (scenes × seeds × provenance × schedules) and its
+configuration (backend, :class:`~guidefetch.configs.GateConfig`,
+:class:`~guidefetch.sim.controllers.ControllerConfig`, :class:`~guidefetch.configs.LLMConfig`, a
+planner, stepping, perturbation scale); everything is validated when it is made. :meth:`Experiment.run`
+runs every episode as one batch through the same runner as ``guidefetch reproduce`` (the CLI is a
+thin wrapper over this module): each record is appended and fsynced the moment its episode ends, so
+an interrupted run keeps every finished episode and ``run(out, resume=True)`` runs only the rest.
+
+:class:`Run` is a run directory: ``records`` (one typed row per episode), ``raw_records()``,
+``tables()`` (the paper's analysis tables), ``summary()``, ``analyze()`` (the files ``guidefetch
+analyze`` writes). :func:`load_run` opens an existing one (or several together).
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import json
+import math
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+
+import polars as pl
+
+from guidefetch import _core
+from guidefetch.configs import GateConfig, LLMConfig
+from guidefetch.errors import ConfigError, RecordError
+from guidefetch.planners import (ONLINE, RESERVED_LABELS, SCRIPTED, LLMPlanner, Planner, PlannerLike,
+                                 ScriptedPlanner, _check_label, as_planner)
+from guidefetch.runs import SCHEDULES, Episode, RecordStore, episode_list
+from guidefetch.sim.controllers import ControllerConfig
+
+if TYPE_CHECKING:
+    from guidefetch.analysis.load import LoadResult
+    from guidefetch.analysis.report import AnalysisResult
+    from guidefetch.analysis.tables import Table
+
+__all__ = ["DEFAULT_RUNS_DIR", "Experiment", "Run", "load_run"]
+
+#: where ``Experiment.run()`` without ``out`` puts a new run: ``runs/<date>-<time>-<config hash>``
+#: under the current directory
+DEFAULT_RUNS_DIR = Path("runs")
+BACKENDS = ("cpu", "warp")
+
+
+# ------------------------------------------------------------------------------------- arguments
+
+def _scene_name(scene: Any, known: Sequence[str]) -> str:
+    """The registered name of one ``scenes`` item. Today a scene name; this is the one place a scene
+    object (e.g. one built from files) will be resolved to the name it is registered under."""
+    if isinstance(scene, str):
+        if scene not in known:
+            raise ConfigError(f"scenes: expected registered scene names ({', '.join(known)}), found {scene!r}")
+        return scene
+    name = getattr(scene, "name", None)
+    raise ConfigError(f"scenes: expected scene names ({', '.join(known)}), found {type(scene).__name__}"
+                      f"{f' {name!r}' if isinstance(name, str) else ''}; scene objects are not supported yet")
+
+
+def _names(value: Any, what: str) -> list[Any]:
+    if isinstance(value, str):
+        items: list[Any] = [v.strip() for v in value.split(",") if v.strip()]
+    elif isinstance(value, Iterable):
+        items = list(value)
+    else:
+        items = [value]
+    if not items:
+        raise ConfigError(f"{what}: expected at least one, found {value!r}")
+    return list(dict.fromkeys(items))
+
+
+def _seeds(value: Any) -> list[int]:
+    from guidefetch.runs import parse_seeds
+
+    if isinstance(value, bool):
+        raise ConfigError(f"seeds: expected a count, a range '3-7', a list '1,4,9' or a list of ints; found {value!r}")
+    if isinstance(value, (int, str)):
+        return parse_seeds(value)
+    if isinstance(value, Iterable):
+        seeds = list(value)
+        if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+            raise ConfigError(f"seeds: expected a non-empty list of non-negative integers, found {value!r}")
+        return sorted(set(seeds))
+    raise ConfigError(f"seeds: expected a count, a range '3-7', a list '1,4,9' or a list of ints; found {value!r}")
+
+
+def _plan_sources(provenance: Any, planner: Any) -> tuple[list[str], Planner | None]:
+    """The provenance labels in order, and the plan source of the ``online`` episodes (None: the
+    LLM of the experiment's ``llm``)."""
+    if provenance is None:
+        if planner is None:
+            labels = [SCRIPTED]
+        else:
+            labels = [as_planner(planner).label]   # a plain function without a label: ConfigError
+    else:
+        labels = _names(provenance, "provenance")
+        for x in labels:
+            _check_label(x, "provenance")
+    others = [x for x in labels if x != SCRIPTED]
+    if len(others) > 1:
+        raise ConfigError(f"provenance {labels}: a run holds the scripted plans and at most one other plan source "
+                          f"(records are keyed by scene, seed, provenance and schedule, and {' and '.join(map(repr, others))} "
+                          "would both be 'online' episodes); run each as its own Experiment and compare their records")
+    if not others:
+        if planner is not None and not isinstance(planner, ScriptedPlanner):
+            name = getattr(planner, "label", None) or getattr(planner, "__name__", type(planner).__name__)
+            raise ConfigError(f"planner {name!r} is given but provenance {labels} names only 'scripted': "
+                              "add the planner's label to provenance")
+        return labels, None
+    label = others[0]
+    if planner is None:
+        if label != ONLINE:
+            raise ConfigError(f"provenance {label!r}: no planner with that label; expected 'scripted', 'online' "
+                              f"(the LLM of llm=...) or the label of a planner=... (a function (PlanRequest) -> str "
+                              "or a Planner)")
+        return labels, None
+    if isinstance(planner, LLMPlanner):
+        if label != ONLINE:
+            raise ConfigError(f"planner LLMPlanner is labelled 'online', but provenance names {label!r}")
+        return labels, planner
+    if isinstance(planner, ScriptedPlanner):
+        raise ConfigError(f"provenance {label!r}: ScriptedPlanner is the 'scripted' provenance; to run the scripted "
+                          f"plans as a custom plan source wrap it: FunctionPlanner(ScriptedPlanner(), label={label!r})")
+    if label in RESERVED_LABELS:
+        raise ConfigError(f"provenance {label!r} is a built-in plan source; name your planner otherwise "
+                          "(e.g. provenance='my-planner')")
+    return labels, as_planner(planner, label=label)   # a Planner's own label must be this one
+
+
+# ------------------------------------------------------------------------------------ experiment
+
+class Experiment:
+    """An episode set and its configuration, validated when it is made; :meth:`run` runs it.
+
+    Parameters
+    ----------
+    scenes:
+        Scene names: ``"home"``, ``"home,hospital"`` or ``["home", "hospital"]`` (default: all three).
+    seeds:
+        A count (``30`` → seeds 0..29), a range string ``"3-7"``, a list string ``"1,4,9"`` or a
+        list of non-negative ints.
+    schedules:
+        ``"sequential"``, ``"parallel"`` or both (default both).
+    provenance:
+        Labels of the plan sources: ``"scripted"`` (the reference plans), ``"online"`` (the LLM of
+        ``llm``) and/or the label of ``planner``; e.g. ``["scripted", "my-planner"]``. At most one
+        besides ``scripted``. Default: ``"scripted"``, or the planner's label when one is given.
+    planner:
+        A plan source for the non-scripted episodes (:mod:`guidefetch.planners`): a function
+        ``(PlanRequest) -> str`` (named by ``provenance``), a :class:`~guidefetch.planners.Planner`
+        (with its own ``label``), or :class:`~guidefetch.planners.LLMPlanner`.
+    backend:
+        ``"cpu"`` (C MuJoCo) or ``"warp"`` (mujoco-warp on a CUDA GPU).
+    gates:
+        A :class:`GateConfig` or a dict of overrides (default: the paper's thresholds).
+    controller:
+        A :class:`ControllerConfig` (default: the paper's; ``gait`` chooses scripted or policy legs).
+    llm:
+        An :class:`LLMConfig` for ``"online"`` plans; default :meth:`LLMConfig.from_env` (the
+        ``GUIDEFETCH_LLM_*`` environment, else the embedded model), as the CLI. Its ``templates``
+        (instruction wordings) also word a custom planner's prompt.
+    stepping:
+        ``"event"`` (physics only in the manipulation windows; the default) or ``"full"`` (every tick
+        by physics, the reference; policy gaits need it).
+    perturbation_scale:
+        Multiplies the paper's perturbation bounds (1 = the paper, 0 = unperturbed).
+    threads:
+        CPU backend threads (default: all cores).
+    """
+
+    def __init__(self, scenes: str | Sequence[Any] = ("home", "supermarket", "hospital"),
+                 seeds: int | str | Iterable[int] = 30,
+                 schedules: str | Sequence[str] = SCHEDULES,
+                 provenance: str | Sequence[str] | None = None, *,
+                 planner: PlannerLike | None = None,
+                 backend: str = "cpu",
+                 gates: GateConfig | Mapping[str, float] | None = None,
+                 controller: ControllerConfig | None = None,
+                 llm: LLMConfig | None = None,
+                 stepping: str = "event",
+                 perturbation_scale: float = 1.0,
+                 threads: int | None = None):
+        from guidefetch.sim.perturb import scale_problem
+        from guidefetch.sim.stepping import check_stepping
+
+        self._args = dict(scenes=scenes, seeds=seeds, schedules=schedules, provenance=provenance, planner=planner,
+                          backend=backend, gates=gates, controller=controller, llm=llm, stepping=stepping,
+                          perturbation_scale=perturbation_scale, threads=threads)
+        known = list(_core.scenes())
+        self.scenes: tuple[str, ...] = tuple(_scene_name(s, known) for s in _names(scenes, "scenes"))
+        self.seeds: tuple[int, ...] = tuple(_seeds(seeds))
+        self.schedules: tuple[str, ...] = tuple(_names(schedules, "schedules"))
+        bad = [s for s in self.schedules if s not in SCHEDULES]
+        if bad:
+            raise ConfigError(f"schedules: expected some of {', '.join(SCHEDULES)}, found {bad}")
+        self.labels, self.planner = _plan_sources(provenance, planner)
+        if backend not in BACKENDS:
+            raise ConfigError(f"backend: expected one of {', '.join(BACKENDS)}, found {backend!r}")
+        self.backend = backend
+        if gates is None:
+            gates = GateConfig()
+        elif isinstance(gates, Mapping):
+            gates = GateConfig.from_json(gates)
+        elif not isinstance(gates, GateConfig):
+            raise ConfigError(f"gates: expected a GateConfig or a dict of overrides, found {type(gates).__name__}")
+        self.gates: GateConfig = gates
+        if controller is None:
+            controller = ControllerConfig()
+        elif not isinstance(controller, ControllerConfig):
+            raise ConfigError(f"controller: expected a ControllerConfig, found {type(controller).__name__}")
+        self.controller: ControllerConfig = dataclasses.replace(controller)   # a validated copy
+        if isinstance(self.planner, LLMPlanner):
+            if llm is not None and llm != self.planner.config:
+                raise ConfigError("llm and planner=LLMPlanner(...) name two LLM configurations; give one")
+            llm = self.planner.config
+        from guidefetch.llm.config import ClientConfig
+
+        if llm is None:
+            llm = LLMConfig.from_env()
+        elif not isinstance(llm, ClientConfig):
+            raise ConfigError(f"llm: expected an LLMConfig, found {type(llm).__name__}")
+        self.llm: ClientConfig = llm
+        self.stepping = check_stepping(stepping, self.controller.gait)
+        problem = scale_problem(perturbation_scale)
+        if problem:
+            raise ConfigError(problem)
+        self.perturbation_scale = float(perturbation_scale)
+        if threads is not None:
+            if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+                raise ConfigError(f"threads: expected an integer >= 1 (or None: all cores), found {threads!r}")
+            if backend != "cpu":
+                raise ConfigError(f"threads: only the cpu backend takes a thread count; found backend {backend!r}")
+        self.threads = threads
+        self.plan_source()     # a Planner's label, metadata and attempts are checked now, not at run time
+        provs = [SCRIPTED if x == SCRIPTED else ONLINE for x in self.labels]
+        self.episodes: list[Episode] = episode_list(list(self.scenes), list(self.seeds), provs, list(self.schedules))
+
+    # -- description -----------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def replace(self, **changes: Any) -> "Experiment":
+        """A new experiment with some arguments changed, e.g. ``exp.replace(gates=GateConfig(hold_s=2.0))``."""
+        unknown = sorted(set(changes) - set(self._args))
+        if unknown:
+            raise ConfigError(f"Experiment.replace: unknown argument(s) {unknown}; expected some of {sorted(self._args)}")
+        return Experiment(**(self._args | changes))
+
+    def plan_source(self) -> dict[str, Any]:
+        """The run's ``config.llm`` (what the records name as their non-scripted plan source)."""
+        from guidefetch.planners import plan_source
+
+        if self.planner is None or isinstance(self.planner, LLMPlanner):
+            return self.llm.plan_source()
+        return plan_source(self.planner, self.llm.templates)
+
+    def to_json(self) -> dict[str, Any]:
+        """The experiment as a plain dict (the configuration its records carry, and the episode set)."""
+        return {"scenes": list(self.scenes), "seeds": list(self.seeds), "schedules": list(self.schedules),
+                "provenance": list(self.labels), "backend": self.backend, "gates": self.gates.to_json(),
+                "controller": self.controller.to_json(), "llm": self.plan_source(), "stepping": self.stepping,
+                "perturbation_scale": self.perturbation_scale, "episodes": len(self.episodes)}
+
+    def __repr__(self) -> str:
+        seeds = (f"{self.seeds[0]}..{self.seeds[-1]}" if list(self.seeds) == list(range(self.seeds[0], self.seeds[-1] + 1))
+                 and len(self.seeds) > 2 else ",".join(map(str, self.seeds)))
+        parts = [f"scenes={','.join(self.scenes)}", f"seeds={seeds}", f"schedules={','.join(self.schedules)}",
+                 f"provenance={','.join(self.labels)}", f"{len(self.episodes)} episodes", f"backend={self.backend!r}",
+                 f"stepping={self.stepping!r}"]
+        if self.gates.overrides():
+            parts.append(f"gates={self.gates!r}")
+        if self.controller != ControllerConfig():
+            parts.append(f"controller={self.controller!r}")
+        if self.planner is not None:
+            parts.append(f"planner={self.planner!r}")
+        elif ONLINE in self.labels:
+            parts.append(f"llm={self.llm!r}")
+        if self.perturbation_scale != 1.0:
+            parts.append(f"perturbation_scale={self.perturbation_scale:g}")
+        return f"Experiment({', '.join(parts)})"
+
+    def default_out(self) -> Path:
+        """A new run directory ``runs/<date>-<time>-<config hash>`` (``DEFAULT_RUNS_DIR``) that does not exist yet."""
+        digest = hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:6]
+        stem = f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}-{digest}"
+        path, k = DEFAULT_RUNS_DIR / stem, 1
+        while path.exists():
+            k += 1
+            path = DEFAULT_RUNS_DIR / f"{stem}-{k}"
+        return path
+
+    # -- running ---------------------------------------------------------------------------------
+    def run(self, out: str | Path | None = None, *, resume: bool = False, progress: bool = True) -> "Run":
+        """Run every episode as one batch into ``out`` and return the :class:`Run`.
+
+        ``out``: the run directory; default a new ``runs/<date>-<time>-<config hash>`` under the
+        current directory (printed to stderr when ``progress``). A directory that already holds
+        records is refused unless ``resume=True``, which runs only the missing episodes and refuses a
+        run written with another backend or configuration. ``progress``: progress bars (plans,
+        simulation). Records are written as episodes end: after an interruption (``KeyboardInterrupt``)
+        every finished episode is on disk and ``run(out, resume=True)`` continues."""
+        from guidefetch.sim.runner import run_batch
+
+        path = Path(out) if out is not None else self.default_out()
+        if out is None and progress:
+            print(f"guidefetch: run directory {path}", file=sys.stderr)
+        kw = {"nthread": self.threads} if self.backend == "cpu" else {}
+        try:
+            batch = run_batch(self.episodes, path, backend=self.backend, resume=resume, llm_config=self.llm,
+                              controller=self.controller, gate_overrides=self.gates.to_json(), progress=progress,
+                              backend_kw=kw, perturbation_scale=self.perturbation_scale, stepping=self.stepping,
+                              planner=self.planner)
+        except KeyboardInterrupt:
+            n = len(RecordStore(path).read()) if (path / "records.jsonl").is_file() else 0
+            print(f"interrupted: {n} finished episode(s) are kept in {path}; "
+                  f"Experiment.run({str(path)!r}, resume=True) runs the rest", file=sys.stderr)
+            raise
+        return Run([path], batch=batch)
+
+
+# ------------------------------------------------------------------------------------------- run
+
+def _read_raw(path: Path) -> list[tuple[int, dict]]:
+    """(line number, record) of every complete line, a torn last line skipped as the loader skips it."""
+    text = path.read_text(encoding="utf-8")
+    lines = text.split("\n")
+    terminated = lines[-1] == ""
+    if terminated:
+        lines = lines[:-1]
+    out = []
+    for i, raw in enumerate(lines, start=1):
+        try:
+            out.append((i, json.loads(raw)))
+        except ValueError:
+            if i == len(lines) and not terminated:
+                continue
+            raise RecordError(f"{path}:{i}: expected one JSON record per line, found invalid JSON") from None
+    return out
+
+
+def _planner_label(rec: Mapping[str, Any]) -> str:
+    if rec.get("provenance") == SCRIPTED:
+        return SCRIPTED
+    llm = (rec.get("config") or {}).get("llm") or {}
+    if isinstance(llm, Mapping) and llm.get("api") == "planner" and isinstance(llm.get("planner"), str):
+        return llm["planner"]
+    return str(rec.get("provenance"))
+
+
+_GATE_KEYS = tuple(json.loads(_core.gate_config_json()))
+#: columns ``Run.records`` adds to the analysis frame (:mod:`guidefetch.analysis.load`)
+EXTRA_COLUMNS: dict[str, pl.DataType] = {
+    "planner": pl.Utf8(), "planner_metadata": pl.Utf8(), "failed_action": pl.Utf8(), "hold_frames": pl.Int64(),
+    "config.perturbation_scale": pl.Float64(), "config.stepping": pl.Utf8(), "config.controller.gait": pl.Utf8(),
+    **{f"config.gates.{k}": pl.Float64() for k in _GATE_KEYS},
+}
+LEADING = ("episode_id", "scene", "seed", "planner", "provenance", "schedule", "success", "first_failed_gate",
+           "makespan_s")
+
+
+def _extras(rec: Mapping[str, Any]) -> dict[str, Any]:
+    cfg = rec.get("config") or {}
+    llm = cfg.get("llm") or {}
+    gates = cfg.get("gates") or {}
+    meta = llm.get("metadata") if isinstance(llm, Mapping) and llm.get("api") == "planner" else None
+    row: dict[str, Any] = {
+        "planner": _planner_label(rec),
+        "planner_metadata": None if meta is None else json.dumps(meta, sort_keys=True),
+        "failed_action": rec.get("failed_action"), "hold_frames": rec.get("hold_frames"),
+        "config.perturbation_scale": float(cfg.get("perturbation_scale", 1.0)),
+        "config.stepping": cfg.get("stepping", "full"),   # absent: before stepping modes, it stepped in full
+        "config.controller.gait": (cfg.get("controller") or {}).get("gait"),
+    }
+    for k in _GATE_KEYS:
+        v = gates.get(k)
+        row[f"config.gates.{k}"] = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+    for k, v in (rec.get("perturbation") or {}).items():
+        if isinstance(v, float):
+            row[f"perturbation.{k}"] = v
+    return row
+
+
+class Run:
+    """A run directory (or several loaded together): its records, tables and summary.
+
+    Made by :meth:`Experiment.run` or :func:`load_run`. ``path`` is the (first) run directory,
+    ``paths`` all of them, ``batch`` the runner's statistics when this object ran it (episodes run
+    and skipped, plan and simulation wall times; None when loaded)."""
+
+    def __init__(self, paths: Sequence[str | Path], batch: dict[str, Any] | None = None):
+        if not paths:
+            raise RecordError("Run: expected at least one run directory")
+        self.paths: tuple[Path, ...] = tuple(Path(p) for p in paths)
+        self.batch = batch
+        self._loaded: LoadResult | None = None
+        self._records: pl.DataFrame | None = None
+        self._tables: dict[int, list[Table]] = {}
+
+    @property
+    def path(self) -> Path:
+        """The run directory (the first, when several were loaded together)."""
+        p = self.paths[0]
+        return p.parent if p.is_file() else p
+
+    @property
+    def manifest(self) -> dict[str, Any] | None:
+        """The run's ``manifest.json`` (code version, backend, configuration, episode list), or None."""
+        f = self.path / "manifest.json"
+        return json.loads(f.read_text()) if f.is_file() else None
+
+    def reload(self) -> "Run":
+        """Forget what was read (e.g. after a resume appended records); the next access reads again."""
+        self._loaded, self._records, self._tables = None, None, {}
+        return self
+
+    def _load(self) -> "LoadResult":
+        if self._loaded is None:
+            from guidefetch.analysis.load import load_runs
+
+            self._loaded = load_runs(list(self.paths))
+        return self._loaded
+
+    def __len__(self) -> int:
+        return self._load().frame.height
+
+    def __repr__(self) -> str:
+        where = str(self.path) if len(self.paths) == 1 else f"{len(self.paths)} runs"
+        try:
+            n = f"{len(self)} records"
+        except RecordError:
+            n = "no records"
+        return f"Run({where!r}, {n})"
+
+    # -- records ---------------------------------------------------------------------------------
+    @property
+    def records(self) -> pl.DataFrame:
+        """One row per episode, typed columns (polars).
+
+        First the episode and its outcome (``episode_id, scene, seed, planner, provenance, schedule,
+        success, first_failed_gate, makespan_s``), then every column of the analysis frame with
+        dotted names that follow the record's nesting (``terminal.b_grasp``, ``lift.peak_rise_m``,
+        ``lift.max_tilt_deg``, ``paths_m.total``, ``segments_m.fetcher.start_pickup``,
+        ``plan.validation.error_rules``, ``llm.model`` ...; :mod:`guidefetch.analysis.load`), then
+        ``failed_action``, ``hold_frames``, the configuration (``config.gates.<threshold>``,
+        ``config.perturbation_scale``, ``config.stepping``, ``config.controller.gait``), the seed's
+        perturbation (``perturbation.friction``, ``perturbation.object_mass_kg`` ...), the planner's
+        metadata as JSON, and where each row came from (``run``, ``source``, ``line``).
+        ``planner`` is the plan source's label: ``scripted``, ``online`` (an LLM) or a custom planner's."""
+        if self._records is None:
+            frame = self._load().frame
+            rows = []
+            for src in {s for s in frame.get_column("source").unique().to_list()}:
+                for line, rec in _read_raw(Path(src)):
+                    rows.append({"source": src, "line": line, **_extras(rec)})
+            pert = sorted({k for r in rows for k in r if k.startswith("perturbation.")})
+            schema = {"source": pl.Utf8(), "line": pl.Int64(), **EXTRA_COLUMNS, **{k: pl.Float64() for k in pert}}
+            extra = pl.DataFrame([{k: r.get(k) for k in schema} for r in rows], schema=schema, strict=True)
+            df = frame.join(extra, on=["source", "line"], how="left")
+            loc = ["run", "source", "line"]
+            lead = [c for c in LEADING if c in df.columns]
+            rest = [c for c in df.columns if c not in lead and c not in loc]
+            self._records = df.select(*lead, *rest, *loc)
+        return self._records
+
+    def raw_records(self) -> list[dict[str, Any]]:
+        """Every record as stored (dicts, in file order), with its plan, LLM attempts, actions, hold
+        trace, mode transitions and full configuration."""
+        return [rec for p in self._load().sources for _, rec in _read_raw(Path(p))]
+
+    # -- analysis --------------------------------------------------------------------------------
+    def analysis_tables(self, seed: int | None = None) -> list[Table]:
+        """The analysis tables as :class:`~guidefetch.analysis.tables.Table` objects (numbers,
+        display text, caption, notes), in report order; ``seed``: of the bootstrap and sign-flip
+        draws (default the analysis's fixed seed, as ``guidefetch analyze``)."""
+        from guidefetch.analysis.config import DEFAULT_SEED
+        from guidefetch.analysis.tables import all_tables
+
+        s = DEFAULT_SEED if seed is None else seed
+        if s not in self._tables:
+            self._tables[s] = all_tables(self._load().frame, seed=s)
+        return self._tables[s]
+
+    def tables(self, seed: int | None = None) -> dict[str, pl.DataFrame]:
+        """The paper's analysis tables as polars frames, by name (``table1_success``,
+        ``table2_makespan_<provenance>``, ``table3_lift``, ``discordance``, ``failure_taxonomy``,
+        ``trajectory``, ``seed_spread``, ``paper_classes``): the numbers ``guidefetch analyze``
+        writes as CSV."""
+        return {t.name: t.frame for t in self.analysis_tables(seed)}
+
+    def summary(self, by: Sequence[str] = ("planner", "scene", "schedule")) -> pl.DataFrame:
+        """Success per group (default: planner, scene, schedule): ``episodes``, ``success``,
+        ``success_rate`` with its Wilson 95 % interval (``ci_lo``, ``ci_hi``), ``plan_invalid`` and
+        the mean ``makespan_s`` of the successful episodes. ``by`` may name any column of
+        :attr:`records`, e.g. ``("config.gates.tilt_max_deg", "schedule")``."""
+        from guidefetch.analysis.config import PROVENANCE_ORDER, SCENE_ORDER, SCHEDULE_ORDER
+        from guidefetch.analysis.stats import wilson_interval
+        from guidefetch.analysis.tables import _rank
+
+        df = self.records
+        by = list(by)
+        missing = [c for c in by if c not in df.columns]
+        if missing:
+            raise ConfigError(f"summary(by=...): no column(s) {missing} in the records; expected names from "
+                              f"Run.records.columns, e.g. {list(LEADING[:6])}")
+        g = df.group_by(by).agg(
+            pl.len().cast(pl.Int64).alias("episodes"), pl.col("success").sum().cast(pl.Int64).alias("success"),
+            (pl.col("first_failed_gate") == "plan.invalid").sum().cast(pl.Int64).alias("plan_invalid"),
+            pl.col("makespan_s").filter(pl.col("success")).mean().alias("makespan_s"))
+        ci = [wilson_interval(k, n) for k, n in zip(g["success"].to_list(), g["episodes"].to_list())]
+        g = g.with_columns((pl.col("success") / pl.col("episodes")).alias("success_rate"),
+                           pl.Series("ci_lo", [c[0] for c in ci], pl.Float64),
+                           pl.Series("ci_hi", [c[1] for c in ci], pl.Float64))
+        order = {"scene": SCENE_ORDER, "schedule": SCHEDULE_ORDER, "provenance": PROVENANCE_ORDER,
+                 "planner": PROVENANCE_ORDER}
+        keys = [(_rank(c, order[c]) if c in order and df.schema[c] == pl.Utf8 else pl.col(c)) for c in by]
+        return (g.sort([*keys, *by]) if by else g).select(*by, "episodes", "success", "success_rate", "ci_lo", "ci_hi",
+                                                          "plan_invalid", "makespan_s")
+
+    def summary_text(self) -> str:
+        """A few lines: where the run is, and success per plan source and schedule."""
+        s = self.summary(("planner", "schedule"))
+        n, k = int(s["episodes"].sum()), int(s["success"].sum())
+        where = str(self.path) if len(self.paths) == 1 else ", ".join(map(str, self.paths))
+        lines = [f"{where}: {n} episodes, {k} succeeded ({100.0 * k / n:.1f}%)"]
+        for r in s.iter_rows(named=True):
+            mk = "—" if r["makespan_s"] is None or math.isnan(r["makespan_s"]) else f"{r['makespan_s']:.2f} s"
+            inv = f", {r['plan_invalid']} plan-invalid" if r["plan_invalid"] else ""
+            lines.append(f"  {r['planner']:<12} {r['schedule']:<10} {r['success']}/{r['episodes']} "
+                         f"({100 * r['success_rate']:.1f}%; 95% CI [{100 * r['ci_lo']:.1f}, {100 * r['ci_hi']:.1f}])"
+                         f"  mean makespan {mk}{inv}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary_text()
+
+    def analyze(self, out: str | Path | None = None, *, seed: int | None = None, figures: bool = True,
+                episodes: Sequence[str] = (), stills: bool = True) -> AnalysisResult:
+        """Write the tables (Markdown, LaTeX, CSV) and figures, as ``guidefetch analyze``: to ``out``,
+        default ``<run>/tables``. ``episodes``: also each of these episodes' lift/hold trace;
+        ``stills``: the outcome stills (re-simulates one episode per outcome class)."""
+        from guidefetch.analysis.config import DEFAULT_SEED
+        from guidefetch.analysis.report import analyze
+
+        return analyze(list(self.paths), out_dir=None if out is None else Path(out),
+                       seed=DEFAULT_SEED if seed is None else seed, with_figures=figures,
+                       episodes=list(episodes), stills=stills)
+
+
+def load_run(path: str | Path | Sequence[str | Path]) -> Run:
+    """The :class:`Run` of an existing run directory (or its ``records.jsonl``); a list of them loads
+    them together (one frame; an episode key twice is an error). Raises ``RecordError`` when there
+    are no records there."""
+    paths = [path] if isinstance(path, (str, Path)) else list(path)
+    run = Run(paths)
+    run._load()   # fail now, naming the path, rather than on first use
+    return run

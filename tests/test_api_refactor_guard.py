@@ -1,0 +1,99 @@
+"""Refactor guard: the paper set's records and tables are the same whether made by the CLI or by the
+Python API, and the same as the committed reference run (``docs/results/scripted_cpu``: the 180
+scripted episodes' records, ``records.jsonl.xz``, and the tables made from them).
+
+A subset is simulated (home and supermarket, seeds 0 and 6: supermarket seed 6 is the reference
+run's one failing case, so a failure is compared too); the committed tables are recomputed from the
+committed records through the API, digit for digit. Wall-clock fields (``timings``) and the commit
+(``code_version``) are not simulation outputs and are left out; the reference's ``config.llm``
+predates two plan-source keys, read with the runner's legacy-key rule (``runner.LEGACY_CONFIG``).
+"""
+from __future__ import annotations
+
+import json
+import lzma
+from pathlib import Path
+
+import pytest
+
+import guidefetch as gf
+from guidefetch.analysis.render import to_csv, to_markdown
+from guidefetch.sim.runner import _without_legacy_keys
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = ROOT / "docs" / "results" / "scripted_cpu"
+SCENES, SEEDS = "home,supermarket", "0,6"
+WALL_FIELDS = ("timings", "code_version")
+TABLES = ("table1_success", "table2_makespan_scripted", "table3_lift", "discordance", "failure_taxonomy",
+          "paper_classes", "seed_spread", "trajectory")
+
+
+def deterministic(rec: dict) -> dict:
+    return {k: v for k, v in rec.items() if k not in WALL_FIELDS}
+
+
+def by_id(records: list[dict]) -> dict[str, dict]:
+    return {r["episode_id"]: deterministic(r) for r in records}
+
+
+@pytest.fixture(scope="module")
+def reference_records() -> list[dict]:
+    with lzma.open(REFERENCE / "records.jsonl.xz", "rt", encoding="utf-8") as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    from guidefetch.cli import main
+
+    d = tmp_path_factory.mktemp("guard")
+    assert main(["reproduce", "--backend", "cpu", "--scenes", SCENES, "--seeds", SEEDS, "--provenance", "scripted",
+                 "--out", str(d / "cli"), "--no-progress", "--json"]) == 0
+    api = gf.Experiment(scenes=SCENES, seeds=SEEDS, provenance="scripted", backend="cpu").run(d / "api", progress=False)
+    return gf.load_run(d / "cli"), api
+
+
+def test_cli_and_api_write_the_same_records_and_manifest(runs):
+    cli, api = runs
+    a, b = by_id(cli.raw_records()), by_id(api.raw_records())
+    assert len(a) == 8 and sorted(a) == sorted(b)
+    for k in a:
+        assert a[k] == b[k], k
+    ma, mb = cli.manifest, api.manifest
+    assert ma["config"] == mb["config"] and ma["episodes"] == mb["episodes"] and ma["backend"] == mb["backend"]
+    assert not all(r["success"] for r in a.values())        # the failing case is in there
+
+
+def test_cli_and_api_give_the_same_tables(runs):
+    cli, api = runs
+    ta, tb = cli.analysis_tables(), api.analysis_tables()
+    assert [t.name for t in ta] == [t.name for t in tb] and len(ta) >= 8
+    for x, y in zip(ta, tb):
+        assert to_csv(x) == to_csv(y) and to_markdown(x) == to_markdown(y), x.name
+    where = ("run", "source", "timings.wall_s", "timings.plan_s")
+    assert cli.records.drop(*where).equals(api.records.drop(*where))
+
+
+def test_records_equal_the_committed_reference_run(runs, reference_records):
+    _, api = runs
+    assert len(reference_records) == 180
+    ref = {r["episode_id"]: r for r in reference_records}
+    for rec in api.raw_records():
+        old = ref[rec["episode_id"]]
+        new = deterministic(rec)
+        new["config"] = _without_legacy_keys(old["config"], rec["config"])
+        assert new == deterministic(old), rec["episode_id"]
+
+
+def test_committed_tables_come_back_from_the_committed_records(tmp_path, reference_records):
+    run_dir = tmp_path / "reference"
+    run_dir.mkdir()
+    (run_dir / "records.jsonl").write_text("".join(json.dumps(r) + "\n" for r in reference_records))
+    run = gf.load_run(run_dir)
+    tables = {t.name: t for t in run.analysis_tables()}
+    for name in TABLES:
+        assert to_csv(tables[name]) == (REFERENCE / f"{name}.csv").read_text(encoding="utf-8"), name
+        assert to_markdown(tables[name]) == (REFERENCE / f"{name}.md").read_text(encoding="utf-8"), name
+    assert run.tables()["table2_makespan_scripted"].equals(tables["table2_makespan_scripted"].frame)
+    s = run.summary(("planner",))
+    assert (s["episodes"].item(), s["success"].item()) == (180, 178)    # README: 178/180 succeed
