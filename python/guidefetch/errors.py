@@ -12,8 +12,9 @@ Bases: ``PlanParseError``, ``PlanValidationError``, ``ConfigError`` and ``ShapeE
 ``ValueError``; ``RegistryError`` is also a ``KeyError`` (its ``str()`` is the plain message);
 ``BackendUnavailable`` and ``BackendError`` are also ``RuntimeError``.
 
-The LLM layer's two errors are Python subclasses of the same base: :class:`LLMRequestError` (a
-chat request failed after its bounded retries) and :class:`LLMUnavailable` (no model can answer).
+The LLM layer's two errors and the planner error are Python subclasses of the same base: :class:`LLMRequestError` (a
+chat request failed after its bounded retries), :class:`LLMUnavailable` (no model can answer) and
+:class:`PlannerError` (a custom planner failed).
 """
 from __future__ import annotations
 
@@ -48,7 +49,12 @@ class LLMUnavailable(GuideFetchError, RuntimeError):
     """No model can answer: the embedded model is not installed and no endpoint is configured."""
 
 
+class PlannerError(GuideFetchError, RuntimeError):
+    """A plan source (a planner given to :class:`guidefetch.Experiment`) raised or returned
+    something other than the raw plan text; the message names the planner and the episode."""
+
+
 __all__ = [
     "BackendError", "BackendUnavailable", "ConfigError", "GuideFetchError", "LLMRequestError", "LLMUnavailable",
-    "PlanParseError", "PlanValidationError", "RecordError", "RegistryError", "ShapeError",
+    "PlanParseError", "PlanValidationError", "PlannerError", "RecordError", "RegistryError", "ShapeError",
 ]
