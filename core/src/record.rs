@@ -121,6 +121,10 @@ pub struct ConfigSection {
     /// absent in records written before stepping modes existed, which stepped in full.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stepping: Option<String>,
+    /// Scenes of the run loaded from scene files (name -> their files and the SHA-256 of the
+    /// registry built from them, docs/SCENES.md); absent when every scene is a built-in one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenes: Option<Map<String, Value>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

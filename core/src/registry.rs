@@ -1,12 +1,16 @@
 //! Scene registries: robots with capability sets, the pickup and final stations, the task object,
 //! the skill vocabulary, every alias, and the (opaque) scene geometry.
 //!
-//! The data lives in `core/data/registry/*.json` and is embedded at compile time, so the core
-//! never reads files at run time. Each scene is parsed once and cached. Alias lookup goes through
+//! The three paper scenes live in `core/data/registry/*.json` (generated from their scene files in
+//! `core/data/scenes/`, docs/SCENES.md) and are embedded at compile time, so the core never reads
+//! files. Further scenes are registered at run time from their registry JSON
+//! ([`Registry::register`], `_core.register_scene`); from then on every name-keyed entry point
+//! ([`Registry::get`], `registry_json`, plan validation) serves them like the built-ins. Each scene
+//! is parsed once and kept for the life of the process. Alias lookup goes through
 //! [`normalize_name`] (lowercase, trim, spaces/hyphens → underscores), so `"Kitchen Counter"`,
 //! `"kitchen-counter"` and `"kitchen_counter"` resolve alike.
 use std::collections::HashMap;
-use std::sync::OnceLock;
+use std::sync::{OnceLock, PoisonError, RwLock};
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -18,6 +22,13 @@ pub const SCENES: [&str; 3] = ["home", "supermarket", "hospital"];
 
 /// Registry data format understood by this loader.
 pub const REGISTRY_SCHEMA_VERSION: u32 = 1;
+
+/// Longest name a registered scene may have.
+pub const SCENE_NAME_MAX_LEN: usize = 64;
+
+/// Scenes registered at run time, in registration order. Entries are never removed or replaced
+/// (callers cache by name), so handing out `&'static` references is sound.
+static REGISTERED: RwLock<Vec<&'static Registry>> = RwLock::new(Vec::new());
 
 const SCENE_SOURCES: [(&str, &str); 3] = [
     ("home", include_str!("../data/registry/home.json")),
@@ -252,20 +263,80 @@ impl Registry {
         Ok(())
     }
 
-    /// The cached registry of a scene; unknown names give an error listing the valid ones.
+    /// The registry of a scene, built-in or registered; unknown names give an error listing the
+    /// valid ones.
     pub fn get(scene: &str) -> Result<&'static Registry> {
         static CACHE: OnceLock<Vec<std::result::Result<Registry, String>>> = OnceLock::new();
-        let all = CACHE.get_or_init(|| {
-            SCENE_SOURCES
-                .iter()
-                .map(|(_, src)| Registry::from_json(src, SKILLS_SOURCE).map_err(|e| e.to_string()))
-                .collect()
-        });
         let key = normalize_name(scene);
-        let pos = SCENE_SOURCES.iter().position(|(name, _)| *name == key).ok_or_else(|| {
-            Error::Registry(format!("unknown scene {scene:?}; valid scenes: {}", SCENES.join(", ")))
-        })?;
-        all[pos].as_ref().map_err(|e| Error::Registry(e.clone()))
+        if let Some(pos) = SCENE_SOURCES.iter().position(|(name, _)| *name == key) {
+            let all = CACHE.get_or_init(|| {
+                SCENE_SOURCES
+                    .iter()
+                    .map(|(_, src)| Registry::from_json(src, SKILLS_SOURCE).map_err(|e| e.to_string()))
+                    .collect()
+            });
+            return all[pos].as_ref().map_err(|e| Error::Registry(e.clone()));
+        }
+        let registered = REGISTERED.read().unwrap_or_else(PoisonError::into_inner);
+        if let Some(reg) = registered.iter().find(|r| r.scene == key) {
+            return Ok(reg);
+        }
+        let mut valid: Vec<&str> = SCENES.to_vec();
+        valid.extend(registered.iter().map(|r| r.scene.as_str()));
+        Err(Error::Registry(format!("unknown scene {scene:?}; valid scenes: {}", valid.join(", "))))
+    }
+
+    /// Register a scene from its full registry JSON (the per-scene format of
+    /// `core/data/registry/*.json`, `geometry` included; the skill vocabulary is the built-in
+    /// one) and return it. The scene's name (`scene`) must be a lowercase identifier
+    /// (`[a-z][a-z0-9_]*`, at most [`SCENE_NAME_MAX_LEN`] bytes, single underscores) that is not
+    /// a built-in scene, and the registry must accept the scripted reference plan of both
+    /// schedules. Registering the same content under the same name again returns the first
+    /// registration; different content under a registered name is an error, since whatever has
+    /// run under that name would otherwise change meaning.
+    pub fn register(scene_json: &str) -> Result<&'static Registry> {
+        let reg = Registry::from_json(scene_json, SKILLS_SOURCE)?;
+        check_scene_name(&reg.scene)?;
+        if SCENES.contains(&reg.scene.as_str()) {
+            return Err(Error::Registry(format!(
+                "scene: {:?} is a built-in scene; a registered scene needs another name (built-ins: {})",
+                reg.scene,
+                SCENES.join(", ")
+            )));
+        }
+        for schedule in crate::plan::Schedule::ALL {
+            let plan = crate::plan::scripted_plan(&reg, schedule).to_json();
+            let out = crate::validate::check_text(&plan, &reg, schedule);
+            if !out.accepted {
+                let why: Vec<String> = out.errors.iter().map(|v| format!("[{}] {}", v.rule, v.message)).collect();
+                return Err(Error::Registry(format!(
+                    "scene {}: the scripted {} plan is rejected by this registry: {}",
+                    reg.scene,
+                    schedule.as_str(),
+                    why.join("; ")
+                )));
+            }
+        }
+        let mut registered = REGISTERED.write().unwrap_or_else(PoisonError::into_inner);
+        if let Some(prev) = registered.iter().find(|r| r.scene == reg.scene) {
+            let same = serde_json::to_value(*prev).ok() == serde_json::to_value(&reg).ok();
+            if same {
+                return Ok(prev);
+            }
+            return Err(Error::Registry(format!(
+                "scene: {:?} is already registered with different content; a registered scene cannot \
+                 be replaced in a running process (give the new one another name)",
+                reg.scene
+            )));
+        }
+        let leaked: &'static Registry = Box::leak(Box::new(reg));
+        registered.push(leaked);
+        Ok(leaked)
+    }
+
+    /// Names of the scenes registered at run time, in registration order.
+    pub fn registered() -> Vec<String> {
+        REGISTERED.read().unwrap_or_else(PoisonError::into_inner).iter().map(|r| r.scene.clone()).collect()
     }
 
     pub fn robot(&self, name: &str) -> Option<&Robot> {
@@ -309,6 +380,29 @@ impl Registry {
 /// `registry_json(scene)` of the Python API.
 pub fn registry_json(scene: &str) -> Result<String> {
     Registry::get(scene)?.to_json()
+}
+
+/// `register_scene(registry_json)` of the Python API: the registered scene's name.
+pub fn register_scene(scene_json: &str) -> Result<String> {
+    Ok(Registry::register(scene_json)?.scene.clone())
+}
+
+/// A registered scene's name: `[a-z][a-z0-9_]*`, no doubled or trailing underscore, at most
+/// [`SCENE_NAME_MAX_LEN`] bytes (it becomes part of episode ids and file names).
+pub fn check_scene_name(name: &str) -> Result<()> {
+    let ok = !name.is_empty()
+        && name.len() <= SCENE_NAME_MAX_LEN
+        && name.starts_with(|c: char| c.is_ascii_lowercase())
+        && name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+        && normalize_name(name) == name;
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::Registry(format!(
+            "scene: expected a lowercase identifier ([a-z][a-z0-9_]*, single underscores, at most \
+             {SCENE_NAME_MAX_LEN} bytes), found {name:?}"
+        )))
+    }
 }
 
 #[cfg(test)]
@@ -378,5 +472,57 @@ mod tests {
         v["stations"][1]["aliases"].as_array_mut().unwrap().push("counter".into());
         let e = Registry::from_json(&v.to_string(), SKILLS_SOURCE).unwrap_err();
         assert!(e.to_string().contains("counter"), "{e}");
+    }
+    fn renamed_home(name: &str) -> Value {
+        let mut v: Value = serde_json::from_str(include_str!("../data/registry/home.json")).unwrap();
+        v["scene"] = name.into();
+        v
+    }
+
+    #[test]
+    fn registered_scene_is_served_by_name() {
+        let v = renamed_home("test_flat");
+        let r = Registry::register(&v.to_string()).unwrap();
+        assert_eq!(r.scene, "test_flat");
+        assert!(std::ptr::eq(r, Registry::get("Test Flat").unwrap()));
+        assert!(Registry::registered().contains(&"test_flat".to_string()));
+        let out: Value = serde_json::from_str(&registry_json("test_flat").unwrap()).unwrap();
+        assert_eq!(out["geometry"], v["geometry"]);
+        // the same content again is the same registration
+        assert!(std::ptr::eq(r, Registry::register(&v.to_string()).unwrap()));
+        // the unknown-scene message lists it beside the built-ins
+        let m = Registry::get("moon_base_2").unwrap_err().to_string();
+        assert!(m.contains("test_flat") && m.contains("home"), "{m}");
+    }
+
+    #[test]
+    fn registered_scene_cannot_change() {
+        let mut v = renamed_home("test_changing");
+        Registry::register(&v.to_string()).unwrap();
+        v["stations"][0]["aliases"].as_array_mut().unwrap().push("worktop".into());
+        let e = Registry::register(&v.to_string()).unwrap_err();
+        assert!(matches!(e, Error::Registry(_)));
+        assert!(e.to_string().contains("already registered"), "{e}");
+        assert!(Registry::get("test_changing").unwrap().target("worktop").is_none());
+    }
+
+    #[test]
+    fn registration_refuses_builtin_and_bad_names() {
+        let e = Registry::register(&renamed_home("home").to_string()).unwrap_err();
+        assert!(e.to_string().contains("built-in"), "{e}");
+        for bad in ["", "Office", "my-office", "2office", "office_", "a__b", &"x".repeat(65)] {
+            let e = Registry::register(&renamed_home(bad).to_string()).unwrap_err();
+            assert!(e.to_string().contains("lowercase identifier"), "{bad:?}: {e}");
+        }
+        assert!(!Registry::registered().iter().any(|n| n == "my-office" || n == "home"));
+    }
+
+    #[test]
+    fn registration_needs_a_registry_that_accepts_the_scripted_plans() {
+        let mut v = renamed_home("test_no_navigate");
+        v["robots"][0]["capabilities"] = serde_json::json!(["move"]);
+        let e = Registry::register(&v.to_string()).unwrap_err();
+        assert!(e.to_string().contains("scripted parallel plan"), "{e}");
+        assert!(Registry::get("test_no_navigate").is_err());
     }
 }

@@ -14,7 +14,16 @@ def registry_json(scene: str) -> str:
     """Full registry of a scene (robots, stations, objects, skills, geometry). Raises RegistryError."""
 
 def scenes() -> list[str]:
-    """Scene names in canonical order: home, supermarket, hospital."""
+    """Built-in scene names in canonical order: home, supermarket, hospital."""
+
+def register_scene(registry_json: str) -> str:
+    """Register a scene from its full registry JSON (geometry included) for the life of the process;
+    returns its name. guidefetch.Scene.from_files builds and checks that JSON from scene files first.
+    Raises RegistryError (built-in or malformed name, a name registered with other content, a
+    registry that rejects the scripted plans)."""
+
+def registered_scenes() -> list[str]:
+    """Names of the scenes registered at run time, in registration order."""
 
 def scripted_plan_json(scene: str, schedule: str) -> str:
     """The scripted reference plan (plan format). Raises RegistryError / ConfigError."""
