@@ -52,10 +52,16 @@ def test_transported_roots_do_not_collide():
 
 
 @pytest.mark.parametrize("scene", SCENES)
-def test_registry_geometry_is_what_the_design_produces(scene):
+def test_registry_geometry_is_what_the_scene_files_build(scene):
     on_disk = json.loads((REGISTRY_DIR / f"{scene}.json").read_text())["geometry"]
-    assert on_disk == json.loads(json.dumps(design_geometry(scene)))
+    assert on_disk == json.loads(json.dumps(design_geometry(scene)))   # core/data/scenes/<scene>.*.json
     assert scene_geometry(scene) == on_disk   # what the sim reads (embedded copy when built)
+
+
+def test_scene_design_check_command():
+    from guidefetch.sim.scene_design import main
+
+    assert main(["--check"]) == 0
 
 
 @pytest.mark.parametrize("scene", SCENES)

@@ -12,8 +12,10 @@ from guidefetch.errors import (
     PlanValidationError,
     RecordError,
     RegistryError,
+    SceneError,
     ShapeError,
 )
+from guidefetch.scene import Scene
 
 __version__ = _core.__version__
 SCENES = ("home", "supermarket", "hospital")
@@ -22,5 +24,5 @@ PROVENANCES = ("scripted", "online")
 
 __all__ = [
     "ConfigError", "GuideFetchError", "PlanParseError", "PlanValidationError", "RecordError",
-    "RegistryError", "ShapeError", "SCENES", "SCHEDULES", "PROVENANCES", "__version__",
+    "RegistryError", "Scene", "SceneError", "ShapeError", "SCENES", "SCHEDULES", "PROVENANCES", "__version__",
 ]

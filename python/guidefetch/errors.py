@@ -33,6 +33,16 @@ class RegistryError(GuideFetchError, KeyError):
         return Exception.__str__(self)
 
 
+class SceneError(RegistryError):
+    """A scene's files (registry and layout, docs/SCENES.md) are unreadable, malformed or describe
+    a scene the harness cannot run. Every violation also names the field it is about:
+    ``{"rule": "scene.*", "field": "layout.support.height_m", "message": "layout.support.height_m: ..."}``."""
+
+    @property
+    def fields(self) -> list[str]:
+        return [v.get("field", "") for v in self.violations]
+
+
 class ConfigError(GuideFetchError, ValueError):
     """Invalid configuration value."""
 

@@ -50,11 +50,12 @@ class Episode:
 
 
 def _split(value: str | Iterable[str], allowed: tuple[str, ...], what: str) -> list[str]:
-    items = [v.strip() for v in value.split(",")] if isinstance(value, str) else list(value)
+    items = [v.strip() for v in value.split(",")] if isinstance(value, str) else [str(v).strip() for v in value]
     items = [v for v in items if v]
     bad = [v for v in items if v not in allowed]
     if bad or not items:
-        raise ConfigError(f"{what}: expected a comma-separated subset of {', '.join(allowed)}; found {value!r}")
+        hint = " (scenes from files: --scene-file, guidefetch.Scene.from_files)" if what == "--scenes" else ""
+        raise ConfigError(f"{what}: expected a comma-separated subset of {', '.join(allowed)}; found {value!r}{hint}")
     return list(dict.fromkeys(items))
 
 
@@ -78,7 +79,9 @@ def parse_seeds(value: str | int) -> list[int]:
 
 def episode_list(scenes, seeds, provenances, schedules) -> list[Episode]:
     """Full cross product in a stable order (scene, seed, provenance, schedule)."""
-    scenes = _split(scenes, SCENES, "--scenes")
+    from guidefetch.scene import known_scenes
+
+    scenes = _split(scenes, known_scenes(), "--scenes")
     provenances = _split(provenances, PROVENANCES, "--provenance")
     schedules = _split(schedules, SCHEDULES, "--schedules")
     seeds = parse_seeds(seeds) if not isinstance(seeds, list) else seeds

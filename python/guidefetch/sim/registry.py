@@ -1,9 +1,11 @@
-"""Read access to the scene registries (``core/data/registry/<scene>.json``) for the simulation.
+"""Read access to the scene registries for the simulation.
 
-The registry JSON is the single source of truth for scene geometry and routes (its ``geometry``
-key is authored by :mod:`guidefetch.sim.scene_design`). Everything in ``sim`` reads it through
-:func:`load_registry`, which prefers the Rust core binding ``_core.registry_json`` (the embedded
-copy) and falls back to the source tree only while that binding is not built.
+The registry JSON is the single source of truth for scene geometry and routes. The paper scenes'
+registries are ``core/data/registry/<scene>.json`` (built from their scene files in
+``core/data/scenes/`` by :mod:`guidefetch.sim.scene_design`, embedded in the core); scenes loaded
+from files at run time (:class:`guidefetch.Scene`) are registered with the core. Everything in
+``sim`` reads either through :func:`load_registry`, which asks the Rust core binding
+``_core.registry_json`` and falls back to the source tree only while that binding is not built.
 """
 from __future__ import annotations
 
@@ -19,8 +21,19 @@ SCENES = ("home", "supermarket", "hospital")
 REGISTRY_DIR = Path(__file__).resolve().parents[3] / "core" / "data" / "registry"
 
 
+def _registered() -> tuple[str, ...]:
+    try:
+        from guidefetch import _core
+        return tuple(getattr(_core, "registered_scenes", tuple)())
+    except ImportError:
+        return ()
+
+
 @functools.lru_cache(maxsize=None)
 def _load_cached(scene: str) -> str:
+    if scene not in SCENES:          # registered at run time (immutable once registered)
+        from guidefetch import _core
+        return _core.registry_json(scene)
     path = REGISTRY_DIR / f"{scene}.json"
     try:
         from guidefetch import _core
@@ -44,9 +57,10 @@ def _load_cached(scene: str) -> str:
 
 
 def load_registry(scene: str) -> dict:
-    """The full registry of ``scene`` as a dict (a fresh copy each call)."""
-    if scene not in SCENES:
-        raise RegistryError(f"unknown scene {scene!r}: expected one of {list(SCENES)}",
+    """The full registry of ``scene`` (built-in or registered) as a dict (a fresh copy each call)."""
+    if scene not in SCENES and scene not in _registered():
+        raise RegistryError(f"unknown scene {scene!r}: expected one of {list(SCENES + _registered())} "
+                            "(scenes from files: guidefetch.Scene.from_files)",
                             [{"rule": "registry.scene", "message": f"unknown scene {scene!r}"}])
     return json.loads(_load_cached(scene))
 

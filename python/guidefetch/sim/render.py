@@ -122,9 +122,10 @@ def save_scene_png(scene: str, out_path: str, width_px: int = 1600) -> str:
                 Line2D([0], [0], marker="o", color="w", markerfacecolor=(0, 0.7, 0.2), markersize=12,
                        label="final-station stops")]
     t = geom["totals_m"]
-    p = geom["paper_totals_m"]
-    fig.suptitle(f"{scene}: sequential {t['sequential']:.2f} m (paper {p['sequential']:.2f}), "
-                 f"parallel {t['parallel']:.2f} m (paper {p['parallel']:.2f})", y=0.995, fontsize=14)
+    p = geom.get("paper_totals_m")     # the paper scenes only
+    ref = {k: f" (paper {p[k]:.2f})" if p else "" for k in ("sequential", "parallel")}
+    fig.suptitle(f"{scene}: sequential {t['sequential']:.2f} m{ref['sequential']}, "
+                 f"parallel {t['parallel']:.2f} m{ref['parallel']}", y=0.995, fontsize=14)
     fig.legend(handles=handles, loc="upper center", ncol=4, fontsize=10, bbox_to_anchor=(0.5, 0.975),
                frameon=False)
     os.makedirs(os.path.dirname(os.path.abspath(out_path)), exist_ok=True)

@@ -201,6 +201,11 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
             todo = [e for e in g.episodes if e.key not in done]
             config = {"gates": gates, "controller": controller.to_json(), "sim": C.sim_config(), "llm": llm,
                       "perturbation_scale": float(g.perturbation_scale), "stepping": stepping}
+            from guidefetch.scene import scene_provenance
+
+            scenes = scene_provenance(e.scene for e in g.episodes)
+            if scenes:      # scenes from files: which content ran (absent for the built-in scenes)
+                config["scenes"] = scenes
             if store.path.exists():
                 _check_resume_manifest(out, backend, config)
             write_json_atomic(out / "manifest.json", {
