@@ -20,6 +20,7 @@ COMMANDS = {
     "validate": "validate",
     "mutation-test": "mutation_test",
     "registry": "registry",
+    "scene": "scene",
     "render-scene": "render_scene",
     "reproduce": "reproduce",
     "render": "render",

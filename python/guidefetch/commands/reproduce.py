@@ -7,7 +7,11 @@ import json
 def add_parser(sub) -> None:
     p = sub.add_parser("reproduce", help="run scenes x seeds x provenance x schedule as one batch, write run records")
     p.add_argument("--backend", default="cpu", choices=["cpu", "warp"])
-    p.add_argument("--scenes", default="home,supermarket,hospital")
+    p.add_argument("--scenes", default=None,
+                   help="comma-separated scene names (default: home,supermarket,hospital, or the --scene-file scenes)")
+    p.add_argument("--scene-file", action="append", nargs="+", default=[], metavar="FILE",
+                   help="load a scene from files first: REGISTRY [LAYOUT] (docs/SCENES.md; the layout defaults "
+                        "to the registry's \"layout\" entry); repeatable")
     p.add_argument("--seeds", default="30", help="count (30), range (3-7) or list (1,4,9)")
     p.add_argument("--provenance", default="scripted", help="scripted, online or scripted,online")
     p.add_argument("--schedules", default="sequential,parallel")
@@ -50,7 +54,7 @@ def run(args) -> int:
     from guidefetch.runs import episode_list
     from guidefetch.sim.runner import run_batch
 
-    episodes = episode_list(args.scenes, args.seeds, args.provenance, args.schedules)
+    episodes = episode_list(scenes_to_run(args), args.seeds, args.provenance, args.schedules)
     from guidefetch.sim.perturb import scale_problem
 
     if scale_problem(args.perturbation_scale):
@@ -90,3 +94,17 @@ def run(args) -> int:
         summary["agreement_with_scripted"] = f"{matched}/{len(online)}"
     print(json.dumps(summary, indent=None if args.json else 2))
     return 0
+
+
+def scenes_to_run(args) -> str:
+    """Load every ``--scene-file`` scene (``Scene.from_files``), then the ``--scenes`` to run:
+    as given, else the file scenes, else the three paper scenes."""
+    from guidefetch.errors import ConfigError
+    from guidefetch.scene import Scene
+
+    loaded = []
+    for files in args.scene_file:
+        if len(files) > 2:
+            raise ConfigError(f"--scene-file: expected REGISTRY [LAYOUT], found {len(files)} files: {files}")
+        loaded.append(Scene.from_files(*files).name)
+    return args.scenes or ",".join(dict.fromkeys(loaded)) or "home,supermarket,hospital"
