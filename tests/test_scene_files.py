@@ -1,0 +1,320 @@
+"""Scenes from files (docs/SCENES.md): the paper scenes' files build the embedded registries byte
+for byte; a file scene registers and runs under its name; each kind of bad file fails with a
+SceneError whose violation names the field."""
+import copy
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from guidefetch import Scene, SceneError, _core
+from guidefetch.errors import RegistryError
+from guidefetch.scene import BUILTIN_SCENES, known_scenes, scene_provenance
+from guidefetch.sim import scene_files as F
+from guidefetch.sim.registry import REGISTRY_DIR, SCENES, load_registry
+
+REPO = Path(__file__).resolve().parents[1]
+OFFICE = REPO / "examples" / "scenes" / "office.registry.json"
+OFFICE_LAYOUT = REPO / "examples" / "scenes" / "office.layout.json"
+FACES = {"home": "s", "supermarket": "s", "hospital": "n"}     # the edge each paper support is approached from
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_paper_scene_files_build_the_embedded_registries(scene):
+    doc, _, _ = F.build_scene(*F.builtin_files(scene))
+    assert F.registry_text(doc) == (REGISTRY_DIR / f"{scene}.json").read_text()   # byte for byte
+    assert json.loads(_core.registry_json(scene))["geometry"] == doc["geometry"]  # what the core embeds
+    assert Scene.from_files(*F.builtin_files(scene)) == Scene.builtin(scene)      # they load as the built-in
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_paper_placement_rule_gives_the_registered_pose_and_stop(scene):
+    from guidefetch.sim.scene_design import pickup_placement
+
+    reg = json.loads(F.builtin_files(scene)[0].read_text())
+    sup = json.loads(F.builtin_files(scene)[1].read_text())["support"]
+    place = pickup_placement(sup["center"], sup["half_size"], sup["height_m"], FACES[scene])
+    pickup = next(s for s in reg["stations"] if s["kind"] == "pickup")
+    assert place == {"object_pose": reg["objects"][0]["pose"], "fetcher_stop": pickup["stops"]["fetcher"]}
+
+
+def test_office_registers_and_is_served_by_name():
+    s = Scene.from_files(OFFICE)
+    assert (s.name, s.source, s.layout_path) == ("office", "files", OFFICE_LAYOUT)
+    assert "office" in known_scenes() and "office" in _core.registered_scenes()
+    assert _core.scenes() == list(BUILTIN_SCENES)                 # the built-in list is unchanged
+    assert Scene.from_files(OFFICE, OFFICE_LAYOUT) == s            # the same content again: the same scene
+    assert Scene.named("office") == s
+    assert load_registry("office")["geometry"] == s.geometry
+    for schedule in ("sequential", "parallel"):
+        v = json.loads(_core.validate_plan(_core.scripted_plan_json("office", schedule), "office", schedule))
+        assert v["accepted"], v
+    prov = scene_provenance(["home", "office"])
+    assert list(prov) == ["office"] and prov["office"]["sha256"] == s.sha256
+    assert prov["office"]["registry_file"] == "office.registry.json"
+    assert scene_provenance(SCENES) == {}                          # paper-scene records stay as they were
+
+
+def test_office_mission_model_builds_and_the_cup_rests_on_the_desk():
+    import mujoco
+    import numpy as np
+
+    from guidefetch.sim.model import build_mission_model, snapshot_sensor_layout
+    from guidefetch.sim.world import reset_mission_data
+
+    Scene.from_files(OFFICE)
+    m = build_mission_model("office", "parallel")
+    d = mujoco.MjData(m)
+    reset_mission_data(m, d, "office", "parallel")
+    for _ in range(100):
+        mujoco.mj_step(m, d)
+    lay = snapshot_sensor_layout(m)
+    op = load_registry("office")["geometry"]["pickup"]["object_pose"]
+    a = lay["object_pos"][0]
+    assert np.all(np.isfinite(d.qpos))
+    assert d.sensordata[a:a + 3] == pytest.approx([op["x"], op["y"], op["z"]], abs=2e-3)
+
+
+# --------------------------------------------------------------------------- bad files
+def _office() -> tuple[dict, dict]:
+    return json.loads(OFFICE.read_text()), json.loads(OFFICE_LAYOUT.read_text())
+
+
+def _write(tmp_path, reg: dict, lay: dict | None) -> Path:
+    reg = dict(reg, layout="office.layout.json")
+    (tmp_path / "office.registry.json").write_text(json.dumps(reg))
+    if lay is not None:
+        (tmp_path / "office.layout.json").write_text(json.dumps(lay))
+    return tmp_path / "office.registry.json"
+
+
+def _fails(tmp_path, edit, rule: str, field: str) -> SceneError:
+    reg, lay = _office()
+    edit(reg, lay)
+    with pytest.raises(SceneError) as ei:
+        Scene.from_files(_write(tmp_path, reg, lay))
+    e = ei.value
+    hits = [v for v in e.violations if v["rule"] == rule and v["field"] == field]
+    assert hits, e.violations
+    assert all(v["message"].startswith(v["field"]) for v in e.violations)      # the message names the field
+    assert isinstance(e, RegistryError)
+    return e
+
+
+def _set(path: str, value):
+    """An edit setting ``registry.a[0].b`` / ``layout.x["y.z"]`` to ``value`` (``...`` deletes it)."""
+    import re
+
+    root, rest = path.split(".", 1)
+    parts = [int(i) if i else (k or q) for k, i, q in re.findall(r'(\w+)|\[(\d+)\]|\["([^"]+)"\]', rest)]
+
+    def edit(reg, lay):
+        obj = reg if root == "registry" else lay
+        for k in parts[:-1]:
+            obj = obj[k]
+        if value is ...:
+            del obj[parts[-1]]
+        else:
+            obj[parts[-1]] = value
+    return edit
+
+
+POSE = {"x": 8.0, "y": 5.0, "yaw": 0.0}
+
+UNKNOWN_IDS = [
+    # (edit, rule, field)
+    (_set("registry.robots[1].capabilities[1]", "fly"), "registry.robots[1].capabilities[1]"),
+    (_set("registry.robots[1].capabilities[1]", "pick_up"), "registry.robots[1].capabilities[1]"),  # an alias, not the id
+    (_set("registry.robots[0].id", "drone"), "registry.robots[0].id"),
+    (_set("registry.robots[0].class", "spot"), "registry.robots[0].class"),
+    (_set("registry.stations[1].stops.drone", POSE), "registry.stations[1].stops.drone"),
+    (_set("layout.support.station", "counter"), "layout.support.station"),
+    (_set("layout.seat.station", "desk"), "layout.seat.station"),              # the pickup station
+    (_set('registry.routes.fetcher_to_moon', {"via": []}), "registry.routes.fetcher_to_moon"),
+]
+
+
+@pytest.mark.parametrize("edit,field", UNKNOWN_IDS, ids=[f for _, f in UNKNOWN_IDS])
+def test_unknown_ids(tmp_path, edit, field):
+    _fails(tmp_path, edit, "scene.unknown_id", field)
+
+
+def test_unknown_route_name_with_dots(tmp_path):
+    def edit(reg, lay):
+        reg["routes"]["fetcher.start_moon"] = {"via": []}
+    e = _fails(tmp_path, edit, "scene.unknown_id", 'registry.routes["fetcher.start_moon"]')
+    assert "fetcher.start_pickup" in str(e.violations)         # the message lists the routes there are
+
+
+def test_duplicate_names(tmp_path):
+    def alias(reg, lay):
+        reg["stations"][1]["aliases"].append("Office Desk")    # normalizes to the desk's alias
+    _fails(tmp_path, alias, "scene.duplicate", "registry.stations[1].aliases[8]")
+
+    def box(reg, lay):
+        lay["furniture"][1]["name"] = "desk_2"
+    _fails(tmp_path, box, "scene.duplicate", "layout.furniture[1].name")
+    _fails(tmp_path, _set("layout.furniture[0].name", "pickup_support"), "scene.duplicate", "layout.furniture[0].name")
+
+
+def test_route_through_a_wall_violates_clearance(tmp_path):
+    # straight west from the fetcher's start, through the partition's southern half
+    e = _fails(tmp_path, _set('registry.routes["fetcher.start_pickup"].via', [[3.0, 2.0]]),
+               "scene.route_clearance", 'registry.routes["fetcher.start_pickup"]')
+    msg = next(v["message"] for v in e.violations if v["rule"] == "scene.route_clearance")
+    assert "layout.walls[4] (partition_s)" in msg and "0.000 m" in msg
+
+
+def test_route_too_close_to_furniture_violates_clearance(tmp_path):
+    # the guider's start 0.25 m north of the coffee table (x 8.1..9.1, y 0.6..1.2): < 0.35 m
+    e = _fails(tmp_path, _set("registry.robots[0].start", {"x": 8.6, "y": 1.45, "yaw": 1.570796}),
+               "scene.route_clearance", 'registry.routes["guider.start_final"]')
+    assert "layout.furniture[3] (coffee_table)" in str(e.violations)
+
+
+def test_pickup_route_must_arrive_along_the_stop_heading(tmp_path):
+    # the last segment of fetcher.start_pickup now comes in from the south-east
+    _fails(tmp_path, _set('registry.routes["fetcher.start_pickup"].via', [[7.0, 3.5], [3.5, 3.5]]),
+           "scene.route_heading", 'registry.routes["fetcher.start_pickup"].via')
+
+
+def test_cup_off_the_support_top(tmp_path):
+    # the desk's top is at 0.75 m; the cup registered 0.15 m above it
+    e = _fails(tmp_path, _set("registry.objects[0].pose.z", 0.9), "scene.support_holds_cup", "registry.objects[0].pose.z")
+    assert "layout.support.height_m" in str(e.violations)
+    # the desk spans x 2.2..3.8: a cup axis 10 mm inside the east edge overhangs it by 20 mm
+    _fails(tmp_path, _set("registry.objects[0].pose.x", 3.79), "scene.support_holds_cup", "registry.objects[0].pose")
+
+
+def test_support_out_of_the_arms_reach(tmp_path):
+    def coffee_table_as_support(reg, lay):          # a 0.30 m table: no stop reaches its handle
+        lay["support"]["height_m"] = 0.3
+        reg["objects"][0]["pose"]["z"] = 0.3
+    _fails(tmp_path, coffee_table_as_support, "scene.pickup_reach", "layout.support.height_m")
+
+
+def test_pickup_stop_too_far_from_the_support(tmp_path):
+    def step_back(reg, lay):                        # 0.5 m further back than the arm's standoff
+        reg["stations"][0]["stops"]["fetcher"]["y"] = 4.779
+    e = _fails(tmp_path, step_back, "scene.pickup_reach", "registry.stations[0].stops.fetcher")
+    assert "0.771 m off the support edge" in str(e.violations)
+
+
+def test_out_of_bounds(tmp_path):
+    _fails(tmp_path, _set("registry.robots[1].start.x", 10.5), "scene.out_of_bounds", "registry.robots[1].start")
+
+
+MALFORMED = [
+    (_set("layout.support.height_m", ...), "scene.field", "layout.support.height_m"),
+    (_set("layout.support.height_m", "high"), "scene.field", "layout.support.height_m"),
+    (_set("layout.support.height_m", -0.75), "scene.field", "layout.support.height_m"),
+    (_set("layout.furniture[0].heigth_m", 0.75), "scene.field", "layout.furniture[0].heigth_m"),
+    (_set("layout.walls[0].to", [10, 1]), "scene.field", "layout.walls[0].to"),              # diagonal
+    (_set("layout.seat.back.side", "up"), "scene.field", "layout.seat.back.side"),
+    (_set("layout.bounds.x", [10, 0]), "scene.field", "layout.bounds.x"),
+    (_set("layout.furniture[2].color", "purple"), "scene.field", "layout.furniture[2].color"),
+    (_set("registry.robots[0].start", ...), "scene.field", "registry.robots[0].start"),
+    (_set("registry.stations[0].kind", "dropoff"), "scene.field", "registry.stations[0].kind"),
+    (_set("registry.stations[1].stops.guider", ...), "scene.field", "registry.stations[1].stops.guider"),
+    (_set("registry.objects[0].pose.yaw", None), "scene.field", "registry.objects[0].pose.yaw"),
+    (_set('registry.routes["fetcher.start_final"]', ...), "scene.field", 'registry.routes["fetcher.start_final"]'),
+    (_set('registry.routes["fetcher.start_final"].via', [[7.0]]), "scene.field",
+     'registry.routes["fetcher.start_final"].via[0]'),
+    (_set('registry.routes["fetcher.start_final"].via', [[7.0, 2.0]]), "scene.field",     # repeats the start
+     'registry.routes["fetcher.start_final"].via'),
+    (_set("registry.skills", []), "scene.field", "registry.skills"),
+    (_set("registry.scene", "Office-2"), "scene.name", "registry.scene"),
+    (_set("registry.schema_version", 2), "scene.schema_version", "registry.schema_version"),
+    (_set("layout.schema_version", 2), "scene.schema_version", "layout.schema_version"),
+]
+
+
+@pytest.mark.parametrize("edit,rule,field", MALFORMED, ids=[f"{r}:{f}" for _, r, f in MALFORMED])
+def test_malformed_fields(tmp_path, edit, rule, field):
+    _fails(tmp_path, edit, rule, field)
+
+
+def test_unreadable_and_non_json_files(tmp_path):
+    reg, _ = _office()
+    path = _write(tmp_path, reg, None)                   # no layout file beside it
+    with pytest.raises(SceneError) as ei:
+        Scene.from_files(path)
+    assert ei.value.violations[0]["rule"] == "scene.file" and ei.value.fields == ["layout"]
+    (tmp_path / "office.layout.json").write_text('{"schema_version": 1,\n  "bounds": {"x": [0, 10]]}\n')
+    with pytest.raises(SceneError) as ei:
+        Scene.from_files(path)
+    assert ei.value.violations[0]["rule"] == "scene.json" and "line 2" in str(ei.value)
+    (tmp_path / "office.layout.json").write_text('{"schema_version": NaN}')
+    with pytest.raises(SceneError, match="NaN"):
+        Scene.from_files(path)
+
+
+def test_every_problem_is_reported_at_once(tmp_path):
+    def two(reg, lay):
+        lay["support"]["height_m"] = "high"
+        reg["robots"][0]["capabilities"] = "navigate"
+    e = _fails(tmp_path, two, "scene.field", "layout.support.height_m")
+    assert "registry.robots[0].capabilities" in e.fields
+
+
+def test_builtin_names_are_taken(tmp_path):
+    _fails(tmp_path, _set("registry.scene", "home"), "scene.name", "registry.scene")
+    with pytest.raises(RegistryError, match="built-in"):
+        _core.register_scene(json.dumps(dict(json.loads(_core.registry_json("home")), skills=[])))
+
+
+def test_a_registered_scene_cannot_change(tmp_path):
+    Scene.from_files(OFFICE)
+
+    def more_aliases(reg, lay):
+        reg["stations"][0]["aliases"].append("bureau")
+    _fails(tmp_path, more_aliases, "scene.name", "registry.scene")
+    assert json.loads(_core.registry_json("office"))["stations"][0]["aliases"][-1] != "bureau"
+
+
+def test_other_name_same_files_registers_a_second_scene(tmp_path):
+    reg, lay = _office()
+    reg["scene"] = "office_copy"
+    s = Scene.from_files(_write(tmp_path, reg, lay))
+    assert s.name == "office_copy" and s.sha256 != Scene.from_files(OFFICE).sha256
+
+
+# --------------------------------------------------------------------------- command line
+def test_scene_check_command(tmp_path, capsys):
+    from guidefetch.cli import main
+
+    assert main(["scene", "check", str(OFFICE), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] and out["scene"] == "office" and all(c["ok"] for c in out["clearance"])
+    reg, lay = _office()
+    lay["support"]["height_m"] = 0.9
+    assert main(["scene", "check", str(_write(tmp_path, reg, lay))]) == 1
+    assert "registry.objects[0].pose.z" in capsys.readouterr().err
+    assert main(["scene", "place", str(OFFICE_LAYOUT), "--face", "s", "--json"]) == 0
+    place = json.loads(capsys.readouterr().out)
+    assert place["fetcher_stop"] == reg["stations"][0]["stops"]["fetcher"]
+
+
+def test_reproduce_scene_file(tmp_path, capsys):
+    from guidefetch.cli import main
+    from guidefetch.runs import RecordStore
+
+    out = tmp_path / "run"
+    assert main(["reproduce", "--scene-file", str(OFFICE), str(OFFICE_LAYOUT), "--seeds", "1", "--schedules",
+                 "parallel", "--threads", "1", "--out", str(out), "--no-progress", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["records"] == 1
+    (rec,) = RecordStore(out).read()
+    assert rec["episode_id"] == "office-s00-scripted-parallel"
+    assert rec["config"]["scenes"]["office"]["sha256"] == Scene.named("office").sha256
+    assert math.isfinite(rec["sim_time_s"]) and rec["actions"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["config"]["scenes"] == rec["config"]["scenes"]
+    # a bad file stops the command before anything runs, naming the field
+    reg, lay = _office()
+    lay["support"]["station"] = "kitchen_counter"
+    bad = _write(tmp_path, copy.deepcopy(reg) | {"scene": "office_bad"}, lay)
+    assert main(["reproduce", "--scene-file", str(bad), "--seeds", "1", "--out", str(tmp_path / "bad")]) == 1
+    assert "layout.support.station" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
