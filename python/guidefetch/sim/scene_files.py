@@ -76,7 +76,7 @@ def _key(path: str, k: str) -> str:
 
 
 def _desc(v) -> str:
-    r = json.dumps(v) if not isinstance(v, (bytes, bytearray)) else repr(v)
+    r = json.dumps(v)
     return r if len(r) <= 60 else r[:57] + "..."
 
 
