@@ -8,7 +8,7 @@ The research API (``docs/API.md``): :class:`Experiment` → :meth:`Experiment.ru
 (``records``, ``tables()``, ``summary()``), :func:`load_run`; typed configurations
 :class:`GateConfig`, :class:`ControllerConfig`, :class:`LLMConfig`; plan sources
 :class:`PlanRequest`, :class:`Planner`, :class:`FunctionPlanner`, :class:`ScriptedPlanner`,
-:class:`LLMPlanner`. They are imported on first use, so ``import guidefetch`` stays light.
+:class:`LLMPlanner`; scenes from files, :class:`Scene` (``docs/SCENES.md``). They are imported on first use, so ``import guidefetch`` stays light.
 """
 from __future__ import annotations
 
@@ -23,10 +23,11 @@ from guidefetch.errors import (
     PlanValidationError,
     RecordError,
     RegistryError,
+    SceneError,
     ShapeError,
 )
-
 if TYPE_CHECKING:
+    from guidefetch.scene import Scene
     from guidefetch.api import Experiment, Run, load_run
     from guidefetch.configs import GateConfig, LLMConfig
     from guidefetch.planners import (FunctionPlanner, LLMPlanner, Planner, PlanRequest, RegistryView,
@@ -46,10 +47,11 @@ _LAZY = {
     "PlanRequest": "guidefetch.planners", "Planner": "guidefetch.planners", "FunctionPlanner": "guidefetch.planners",
     "ScriptedPlanner": "guidefetch.planners", "LLMPlanner": "guidefetch.planners",
     "RegistryView": "guidefetch.planners",
+    "Scene": "guidefetch.scene",
 }
 
 
-_SUBMODULES = ("api", "configs", "planners")
+_SUBMODULES = ("api", "configs", "planners", "scene")
 
 
 def __getattr__(name: str) -> Any:
@@ -70,5 +72,5 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "ConfigError", "GuideFetchError", "PlannerError", "PlanParseError", "PlanValidationError", "RecordError",
-    "RegistryError", "ShapeError", "SCENES", "SCHEDULES", "PROVENANCES", "__version__", *_LAZY,
+    "RegistryError", "SceneError", "ShapeError", "SCENES", "SCHEDULES", "PROVENANCES", "__version__", *_LAZY,
 ]

@@ -56,15 +56,19 @@ BACKENDS = ("cpu", "warp")
 # ------------------------------------------------------------------------------------- arguments
 
 def _scene_name(scene: Any, known: Sequence[str]) -> str:
-    """The registered name of one ``scenes`` item. Today a scene name; this is the one place a scene
-    object (e.g. one built from files) will be resolved to the name it is registered under."""
+    """The registered name of one ``scenes`` item: a scene name (a paper scene, or one registered by
+    :meth:`guidefetch.Scene.from_files` in this process) or a :class:`guidefetch.Scene`."""
+    from guidefetch.scene import Scene
+
+    if isinstance(scene, Scene):
+        return scene.name
     if isinstance(scene, str):
         if scene not in known:
-            raise ConfigError(f"scenes: expected registered scene names ({', '.join(known)}), found {scene!r}")
+            raise ConfigError(f"scenes: expected registered scene names ({', '.join(known)}; or a Scene from "
+                              f"Scene.from_files), found {scene!r}")
         return scene
-    name = getattr(scene, "name", None)
-    raise ConfigError(f"scenes: expected scene names ({', '.join(known)}), found {type(scene).__name__}"
-                      f"{f' {name!r}' if isinstance(name, str) else ''}; scene objects are not supported yet")
+    raise ConfigError(f"scenes: expected scene names ({', '.join(known)}) or Scene objects, found "
+                      f"{type(scene).__name__}")
 
 
 def _names(value: Any, what: str) -> list[Any]:
@@ -196,7 +200,9 @@ class Experiment:
         self._args = dict(scenes=scenes, seeds=seeds, schedules=schedules, provenance=provenance, planner=planner,
                           backend=backend, gates=gates, controller=controller, llm=llm, stepping=stepping,
                           perturbation_scale=perturbation_scale, threads=threads)
-        known = list(_core.scenes())
+        from guidefetch.scene import known_scenes
+
+        known = list(known_scenes())
         self.scenes: tuple[str, ...] = tuple(_scene_name(s, known) for s in _names(scenes, "scenes"))
         self.seeds: tuple[int, ...] = tuple(_seeds(seeds))
         self.schedules: tuple[str, ...] = tuple(_names(schedules, "schedules"))

@@ -14,7 +14,8 @@ Bases: ``PlanParseError``, ``PlanValidationError``, ``ConfigError`` and ``ShapeE
 
 The LLM layer's two errors and the planner error are Python subclasses of the same base: :class:`LLMRequestError` (a
 chat request failed after its bounded retries), :class:`LLMUnavailable` (no model can answer) and
-:class:`PlannerError` (a custom planner failed).
+:class:`PlannerError` (a custom planner failed); :class:`SceneError`, a :class:`RegistryError`, is a
+scene file's.
 """
 from __future__ import annotations
 
@@ -49,6 +50,16 @@ class LLMUnavailable(GuideFetchError, RuntimeError):
     """No model can answer: the embedded model is not installed and no endpoint is configured."""
 
 
+class SceneError(RegistryError):
+    """A scene's files (registry and layout, docs/SCENES.md) are unreadable, malformed or describe
+    a scene the harness cannot run. Every violation also names the field it is about:
+    ``{"rule": "scene.*", "field": "layout.support.height_m", "message": "layout.support.height_m: ..."}``."""
+
+    @property
+    def fields(self) -> list[str]:
+        return [v.get("field", "") for v in self.violations]
+
+
 class PlannerError(GuideFetchError, RuntimeError):
     """A plan source (a planner given to :class:`guidefetch.Experiment`) raised or returned
     something other than the raw plan text; the message names the planner and the episode."""
@@ -56,5 +67,6 @@ class PlannerError(GuideFetchError, RuntimeError):
 
 __all__ = [
     "BackendError", "BackendUnavailable", "ConfigError", "GuideFetchError", "LLMRequestError", "LLMUnavailable",
-    "PlanParseError", "PlanValidationError", "PlannerError", "RecordError", "RegistryError", "ShapeError",
+    "PlanParseError", "PlanValidationError", "PlannerError", "RecordError", "RegistryError", "SceneError",
+    "ShapeError",
 ]

@@ -10,7 +10,11 @@ import json
 def add_parser(sub) -> None:
     p = sub.add_parser("reproduce", help="run scenes x seeds x provenance x schedule as one batch, write run records")
     p.add_argument("--backend", default="cpu", choices=["cpu", "warp"])
-    p.add_argument("--scenes", default="home,supermarket,hospital")
+    p.add_argument("--scenes", default=None,
+                   help="comma-separated scene names (default: home,supermarket,hospital, or the --scene-file scenes)")
+    p.add_argument("--scene-file", action="append", nargs="+", default=[], metavar="FILE",
+                   help="load a scene from files first: REGISTRY [LAYOUT] (docs/SCENES.md; the layout defaults "
+                        "to the registry's \"layout\" entry); repeatable")
     p.add_argument("--seeds", default="30", help="count (30), range (3-7) or list (1,4,9)")
     p.add_argument("--provenance", default="scripted", help="scripted, online or scripted,online")
     p.add_argument("--schedules", default="sequential,parallel")
@@ -66,7 +70,7 @@ def run(args) -> int:
 
         llm |= ClientConfig.protocol_overrides(args.protocol, args.llm_max_attempts,
                                                False if args.no_schema else None)
-    exp = Experiment(scenes=args.scenes, seeds=args.seeds, schedules=args.schedules, provenance=args.provenance,
+    exp = Experiment(scenes=scenes_to_run(args), seeds=args.seeds, schedules=args.schedules, provenance=args.provenance,
                      backend=args.backend, gates=gates, controller=ControllerConfig(gait=args.gait),
                      llm=LLMConfig.from_env(**llm), stepping=args.stepping,
                      perturbation_scale=args.perturbation_scale,
@@ -84,3 +88,17 @@ def run(args) -> int:
         summary["agreement_with_scripted"] = f"{matched}/{len(online)}"
     print(json.dumps(summary, indent=None if args.json else 2))
     return 0
+
+
+def scenes_to_run(args) -> str:
+    """Load every ``--scene-file`` scene (``Scene.from_files``), then the ``--scenes`` to run:
+    as given, else the file scenes, else the three paper scenes."""
+    from guidefetch.errors import ConfigError
+    from guidefetch.scene import Scene
+
+    loaded = []
+    for files in args.scene_file:
+        if len(files) > 2:
+            raise ConfigError(f"--scene-file: expected REGISTRY [LAYOUT], found {len(files)} files: {files}")
+        loaded.append(Scene.from_files(*files).name)
+    return args.scenes or ",".join(dict.fromkeys(loaded)) or "home,supermarket,hospital"
