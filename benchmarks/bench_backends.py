@@ -41,13 +41,13 @@ def per_scene_physics(n_per_scene: int, repeats: int = 30) -> dict:
     each with its own nworld, captured as three graphs of nsub steps replayed back to back.
     Physics only, standing worlds."""
     import mujoco
+    import mujoco_warp as mjw
     import numpy as np
     import warp as wp
-    import mujoco_warp as mjw
 
     from guidefetch.sim import constants as C
-    from guidefetch.sim.warp_model import set_device_options, strip_visual
     from guidefetch.sim.model import mission_xml
+    from guidefetch.sim.warp_model import set_device_options, strip_visual
     from guidefetch.sim.world import reset_mission_data
 
     nsub = 4

@@ -59,7 +59,8 @@ def main(argv=None) -> int:
     decode_s = sum(a["latency_s"] for a in attempts)
     mean = statistics.fmean(per_plan)
     res = {
-        "model": outs[0].llm["model"], "n_threads": cfg.embedded_n_threads, "n_threads_batch": cfg.embedded_n_threads_batch, "max_attempts": cfg.max_attempts,
+        "model": outs[0].llm["model"], "n_threads": cfg.embedded_n_threads,
+        "n_threads_batch": cfg.embedded_n_threads_batch, "max_attempts": cfg.max_attempts,
         "plans": len(outs), "wall_s": wall_s, "model_load_s": load_s,
         "s_per_plan_mean": mean, "s_per_plan_median": statistics.median(per_plan),
         "s_per_plan_min": min(per_plan), "s_per_plan_max": max(per_plan),
@@ -67,7 +68,8 @@ def main(argv=None) -> int:
         "completion_tokens_per_s": decode_tok / decode_s if decode_s else None,
         "accepted": sum(o.accepted for o in outs),
         "agreement_with_scripted": sum(o.agreement_with_scripted for o in outs),
-        "outcomes": {k: sum(a["outcome"] == k for a in attempts) for k in ("accepted", "rejected", "truncated", "error")},
+        "outcomes": {k: sum(a["outcome"] == k for a in attempts)
+                     for k in ("accepted", "rejected", "truncated", "error")},
         "total_180_s": wall_s if len(outs) == PAPER_PLANS else mean * PAPER_PLANS,
         "total_180_measured": len(outs) == PAPER_PLANS,
         "loadavg_before": load_before, "loadavg_after": os.getloadavg(), "cpus": os.cpu_count(),

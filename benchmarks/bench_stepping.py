@@ -65,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         rep["commit"] = None
     if args.warmup:
         for mode in args.modes.split(","):
-            run_batch(eps[:1], out / "warmup" / mode, backend=args.backend, stepping=mode, progress=False, backend_kw=kw)
+            run_batch(eps[:1], out / "warmup" / mode, backend=args.backend, stepping=mode, progress=False,
+                      backend_kw=kw)
     lat = None
     if args.floor:
         from guidefetch.commands.bench import bench_one

@@ -120,7 +120,8 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
         getattr(be.m.opt, k).fill_(x)
     ov = {**kw, **opt, **{"diag_" + k: x for k, x in diag.items()},
           "effective_iterations": be.solver_iterations, "effective_jacobian": be.jacobian,
-          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box, "effective_park_dz_m": be.park_dz_m}
+          "effective_nconmax": be.nconmax, "effective_njmax": be.njmax, "effective_box_box": be.box_box,
+          "effective_park_dz_m": be.park_dz_m}
     be.set_executor_config(gates)
     ex = paper_executor(eps, be, gates)
     be.stabilize()
@@ -168,9 +169,11 @@ def profile(variant: str, n: int, max_ticks: int, phys_every: int, niter_every: 
             ni = be.d.solver_niter.numpy()
             act = commands["active"]
             niter_log.append({"tick": ticks, "active": int(act.sum()), "niter_max": int(ni.max()),
-                              "niter_mean": float(ni.mean()), "niter_max_active": int(ni[act].max()) if act.any() else 0,
+                              "niter_mean": float(ni.mean()),
+                              "niter_max_active": int(ni[act].max()) if act.any() else 0,
                               "nacon": int(be.d.nacon.numpy()[0]),
-                              "iter_cap_worlds": int(np.count_nonzero(be.d.overflow.numpy() & int(be.mjw.OverflowType.ITERATIONS)))
+                              "iter_cap_worlds": int(np.count_nonzero(be.d.overflow.numpy()
+                                                                      & int(be.mjw.OverflowType.ITERATIONS)))
                               if hasattr(be.d, "overflow") else None,
                               "nefc_max": int(be.d.nefc.numpy().max()) if hasattr(be.d, "nefc") else None})
         if ticks % phys_every == 0:
@@ -223,19 +226,24 @@ def pick(path: str) -> str:
     """Shell exports for the fastest layout-only variant of a profile (no ``iter=``/``tol=``:
     those change the solve, and stay as the constants say). Ties and failures keep the constants."""
     rows = [r for r in json.loads(Path(path).read_text()) if "error" not in r and r.get("split_median_us")
-            and "effective_jacobian" in r.get("overrides", {}) and not any(k in r["variant"] for k in ("iter=", "tol="))]
+            and "effective_jacobian" in r.get("overrides", {})
+            and not any(k in r["variant"] for k in ("iter=", "tol="))]
     if not rows:
         return "echo 'profile: no layout variant ran; keeping the constants'"
     best = min(rows, key=lambda r: r["split_median_us"]["tick"])
     o = best["overrides"]
-    return (f"export GUIDEFETCH_WARP_JACOBIAN={o['effective_jacobian']} GUIDEFETCH_WARP_NCONMAX={o['effective_nconmax']} "
-            f"GUIDEFETCH_WARP_NJMAX={o['effective_njmax']} GUIDEFETCH_WARP_BOX_BOX={o.get('effective_box_box', 'ccd')}; echo 'profile: fastest layout {best['variant']} "
+    return (f"export GUIDEFETCH_WARP_JACOBIAN={o['effective_jacobian']} "
+            f"GUIDEFETCH_WARP_NCONMAX={o['effective_nconmax']} "
+            f"GUIDEFETCH_WARP_NJMAX={o['effective_njmax']} "
+            f"GUIDEFETCH_WARP_BOX_BOX={o.get('effective_box_box', 'ccd')}; "
+            f"echo 'profile: fastest layout {best['variant']} "
             f"({best['split_median_us']['tick']:.0f} us/tick)'")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--pick", default=None, help="print shell exports for the fastest layout variant of this profile.json")
+    ap.add_argument("--pick", default=None,
+                    help="print shell exports for the fastest layout variant of this profile.json")
     ap.add_argument("--out")
     ap.add_argument("--worlds", type=int, default=360)
     ap.add_argument("--ticks", type=int, default=0, help="stop after this many ticks (0: until done)")
@@ -266,8 +274,8 @@ def main() -> int:
         allres.append(r)
         (out / "profile.json").write_text(json.dumps(allres, indent=1, default=str))
         short = {k: r.get(k) for k in ("variant", "ticks", "loop_s", "phys_standing_s", "phys_mission_mean_s",
-                                       "split_median_us", "tick_by_active_fraction", "niter_max_hist", "success", "first_failed_gates",
-                                       "compile_s", "error")}
+                                       "split_median_us", "tick_by_active_fraction", "niter_max_hist", "success",
+                                       "first_failed_gates", "compile_s", "error")}
         if r.get("attribution"):
             short["attribution"] = {k: x for k, x in r["attribution"].items() if k != "rows"}
         print(json.dumps(short, default=str), flush=True)

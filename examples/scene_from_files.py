@@ -54,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
              "makespan_s": r["makespan_s"], "path_total_m": r["paths_m"]["total"]} for r in records]
     for r in rows:
         ms = f"{r['makespan_s']:.1f} s" if r["makespan_s"] is not None else "-"
-        print(f"  {r['episode_id']:32s} {'success' if r['success'] else 'failed at ' + str(r['first_failed_gate']):24s} "
+        print(f"  {r['episode_id']:32s} "
+              f"{'success' if r['success'] else 'failed at ' + str(r['first_failed_gate']):24s} "
               f"makespan {ms:>8s}  path {r['path_total_m']:.2f} m")
     summary = {"scene": scene.name, "scene_files": scene.provenance(), "totals_m": geom["totals_m"],
                "episodes": rows, "success": sum(r["success"] for r in rows), "records": len(rows), "batch": stats}

@@ -37,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("out", nargs="?", type=Path, default=None, help="output folder")
     p.add_argument("--scenes", default="home")
     p.add_argument("--seeds", default="2", help="count (2), range (3-7) or list (1,4,9)")
-    p.add_argument("--thresholds", default="4,5,6,8", help="tilt thresholds in degrees, comma-separated (the paper's 17 is always added)")
+    p.add_argument("--thresholds", default="4,5,6,8",
+                   help="tilt thresholds in degrees, comma-separated (the paper's 17 is always added)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     out = args.out or Path(os.environ.get("GUIDEFETCH_EXAMPLES_OUT", "runs/examples")) / "tilt_threshold_study"
@@ -82,8 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.14, 1.12)
     n = records.select("scene", "seed").unique().height
-    ax.set_title(f"Success vs tilt threshold ({', '.join(base.scenes)}; {n} scene-seed case(s); ticks: tilts measured at 17°)",
-                 fontsize=9)
+    ax.set_title(f"Success vs tilt threshold ({', '.join(base.scenes)}; {n} scene-seed case(s); "
+                 "ticks: tilts measured at 17°)", fontsize=9)
     ax.legend(loc="center", fontsize=7)
     fig.savefig(out / "success_vs_tilt.png", dpi=120)
     print(f"wrote {out / 'success_vs_tilt.png'} and {out / 'success_vs_tilt.csv'} ({len(runs)} runs)")

@@ -17,9 +17,10 @@ torch.compile uses); the consistency check is then ``pip check``, which may repo
 skipped names as missing.
 
 With ``--optional LABEL`` a failure (e.g. no space left) is not fatal: every distribution this
-call added is removed again (one it upgraded stays at the new version), a line ``SKIPPED test extras LABEL: <reason>`` is printed, and the
-exit status is 0, so the tests that need those packages skip (pytest.importorskip) instead of the
-whole run failing. Set GUIDEFETCH_REQUIRE_TEST_EXTRAS=1 to make such a failure fatal.
+call added is removed again (one it upgraded stays at the new version), a line
+``SKIPPED test extras LABEL: <reason>`` is printed, and the exit status is 0, so the tests that
+need those packages skip (pytest.importorskip) instead of the whole run failing. Set
+GUIDEFETCH_REQUIRE_TEST_EXTRAS=1 to make such a failure fatal.
 """
 from __future__ import annotations
 

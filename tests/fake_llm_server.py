@@ -33,7 +33,7 @@ def free_port() -> int:
 
 class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"  # keep-alive unless the client says close: a leaking client shows
-    server: "_Server"
+    server: _Server
 
     def setup(self):
         super().setup()

@@ -79,10 +79,10 @@ def test_zero_failure_case_prints_its_sentence(small_run):
 
 
 def test_failure_bars_stack_gates_in_distinct_colours():
-    from test_analysis_load import synth, write
-
     import tempfile
     from pathlib import Path
+
+    from test_analysis_load import synth, write
 
     with tempfile.TemporaryDirectory() as d:
         df = load_runs(write(Path(d), "synthetic", synth().generate_records(seed=0))).frame

@@ -75,7 +75,7 @@ def test_table1_denominators_and_case_view(frame, tmp_path):
         pl.when((pl.col("provenance") == "online") & pl.col("plan.validation.accepted") & (pl.col("seed") < 3))
         .then(2).otherwise(pl.col("llm.n_attempts")).alias("llm.n_attempts"))
     t2 = tables.table1(asked_twice).frame
-    n_re = asked_twice.filter((pl.col("llm.n_attempts") == 2)).height
+    n_re = asked_twice.filter(pl.col("llm.n_attempts") == 2).height
     assert n_re > 0 and t2.filter(pl.col("scope") == "plans")["k"][0] == 176 - n_re
     assert t2.filter(pl.col("scope") == "pairs")["k"][0] == 176   # agreement counts any accepted attempt
     rows = t.frame.filter(pl.col("scope") == "episodes")
@@ -123,7 +123,8 @@ def test_table3_and_trajectory(frame):
     tr = tables.trajectory(frame).frame
     t2 = tables.table2(frame, "scripted").frame
     for sch, col in (("sequential", "seq_distance_m"), ("parallel", "par_distance_m")):
-        r = tr.filter((pl.col("provenance") == "scripted") & (pl.col("scene") == "home") & (pl.col("schedule") == sch)).row(0, named=True)
+        r = tr.filter((pl.col("provenance") == "scripted") & (pl.col("scene") == "home")
+                      & (pl.col("schedule") == sch)).row(0, named=True)
         parts = sum(0.0 if math.isnan(r[p]) else r[p] for p, _ in tables.PARTS)
         assert parts == pytest.approx(r["total_m"], rel=1e-9)
         assert r["total_m"] == pytest.approx(t2.filter(pl.col("scene") == "home")[col][0], rel=1e-12)

@@ -160,7 +160,8 @@ def test_import_guidefetch_stays_light():
     import subprocess
     import sys
 
-    code = ("import sys, guidefetch as gf; print(sorted(m for m in ('numpy', 'polars', 'mujoco') if m in sys.modules)); "
+    code = ("import sys, guidefetch as gf; "
+            "print(sorted(m for m in ('numpy', 'polars', 'mujoco') if m in sys.modules)); "
             "gf.api.DEFAULT_RUNS_DIR; print('polars' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr

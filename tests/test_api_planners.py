@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from fake_llm_server import FakeLLMServer
 import guidefetch as gf
+from fake_llm_server import FakeLLMServer
 from guidefetch import _core
 from guidefetch.errors import ConfigError, PlannerError
 from guidefetch.llm.prompts import REASK_HEADER, build_prompt

@@ -138,7 +138,8 @@ def test_default_out_is_a_new_folder_under_runs(tmp_path, monkeypatch):
 
 def test_experiment_arguments_are_validated_with_clear_errors():
     cases = [
-        (dict(scenes="kitchen"), r"scenes: expected registered scene names \(home, supermarket, hospital\), found 'kitchen'"),
+        (dict(scenes="kitchen"),
+         r"scenes: expected registered scene names \(home, supermarket, hospital\), found 'kitchen'"),
         (dict(scenes=[object()]), "scene objects are not supported yet"),
         (dict(seeds=-1), "seeds"),
         (dict(seeds=[0, -2]), "non-negative integers"),

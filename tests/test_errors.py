@@ -29,7 +29,8 @@ BUILTIN_BASE = {
 
 
 def test_classes_are_the_extensions_and_keep_their_bases():
-    python_side = {"LLMRequestError", "LLMUnavailable", "PlannerError", "SceneError"}   # Python subclasses of the same base
+    # Python subclasses of the same base
+    python_side = {"LLMRequestError", "LLMUnavailable", "PlannerError", "SceneError"}
     assert set(errors.__all__) == {c.__name__ for c in BUILTIN_BASE} | {"GuideFetchError"} | python_side
     assert issubclass(errors.LLMRequestError, GuideFetchError)
     assert issubclass(errors.LLMUnavailable, GuideFetchError) and issubclass(errors.LLMUnavailable, RuntimeError)

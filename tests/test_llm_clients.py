@@ -14,8 +14,8 @@ import pytest
 
 from fake_llm_server import FakeLLMServer, free_port
 from guidefetch import _core
-from guidefetch.llm.base import Deadline
 from guidefetch.errors import LLMRequestError
+from guidefetch.llm.base import Deadline
 from guidefetch.llm.clients import OllamaChatClient, OpenAIChatClient, make_client
 from guidefetch.llm.config import ClientConfig
 from guidefetch.llm.provenance import instantiate_plan

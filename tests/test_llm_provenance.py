@@ -6,10 +6,9 @@ Runs against the real loopback fake server in both wire formats; the verdicts co
 from __future__ import annotations
 
 import dataclasses
-import time
-
 import hashlib
 import json
+import time
 
 import pytest
 
@@ -281,7 +280,8 @@ def test_llm_and_plan_sections_pass_the_record_schema():
     for out in (ok, bad):
         rec = _record_with(out)
         back = json.loads(_core.check_record(json.dumps(rec)))
-        assert back["llm"] == json.loads(json.dumps(out.llm)) and back["plan"]["agreement_with_scripted"] is out.accepted
+        assert back["llm"] == json.loads(json.dumps(out.llm))
+        assert back["plan"]["agreement_with_scripted"] is out.accepted
 
 
 def test_heldout_templates_plan_from_the_paraphrases():

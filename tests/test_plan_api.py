@@ -64,7 +64,8 @@ def test_validate_plan_keeps_normalized_plan_when_rejected():
 def test_compile_plan_shape():
     plan = _core.scripted_plan_json("hospital", "parallel")
     out = json.loads(_core.compile_plan(plan, "parallel"))
-    assert [a["id"] for a in out["actions"]] == ["a1-guider-navigate", "a2-fetcher-move", "a3-fetcher-grasp", "a4-fetcher-carry"]
+    assert [a["id"] for a in out["actions"]] == ["a1-guider-navigate", "a2-fetcher-move", "a3-fetcher-grasp",
+                                                 "a4-fetcher-carry"]
     assert [a["deps"] for a in out["actions"]] == [[], [], ["a2-fetcher-move"], ["a3-fetcher-grasp"]]
     assert set(out["actions"][0]) == {"id", "step", "robot", "skill", "target", "params", "deps"}
     with pytest.raises(PlanValidationError) as e:

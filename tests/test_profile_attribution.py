@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 
-
 try:
     import mujoco_warp  # noqa: F401
     HAS_MJW = True

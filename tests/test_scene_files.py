@@ -125,7 +125,8 @@ POSE = {"x": 8.0, "y": 5.0, "yaw": 0.0}
 UNKNOWN_IDS = [
     # (edit, rule, field)
     (_set("registry.robots[1].capabilities[1]", "fly"), "registry.robots[1].capabilities[1]"),
-    (_set("registry.robots[1].capabilities[1]", "pick_up"), "registry.robots[1].capabilities[1]"),  # an alias, not the id
+    # an alias, not the id
+    (_set("registry.robots[1].capabilities[1]", "pick_up"), "registry.robots[1].capabilities[1]"),
     (_set("registry.robots[0].id", "drone"), "registry.robots[0].id"),
     (_set("registry.robots[0].class", "spot"), "registry.robots[0].class"),
     (_set("registry.stations[1].stops.drone", POSE), "registry.stations[1].stops.drone"),
@@ -181,7 +182,8 @@ def test_pickup_route_must_arrive_along_the_stop_heading(tmp_path):
 
 def test_cup_off_the_support_top(tmp_path):
     # the desk's top is at 0.75 m; the cup registered 0.15 m above it
-    e = _fails(tmp_path, _set("registry.objects[0].pose.z", 0.9), "scene.support_holds_cup", "registry.objects[0].pose.z")
+    e = _fails(tmp_path, _set("registry.objects[0].pose.z", 0.9), "scene.support_holds_cup",
+               "registry.objects[0].pose.z")
     assert "layout.support.height_m" in str(e.violations)
     # the desk spans x 2.2..3.8: a cup axis 10 mm inside the east edge overhangs it by 20 mm
     _fails(tmp_path, _set("registry.objects[0].pose.x", 3.79), "scene.support_holds_cup", "registry.objects[0].pose")

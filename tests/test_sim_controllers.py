@@ -16,7 +16,8 @@ def _table():
 def test_only_a_subset_moves_and_each_follows_its_own_route():
     t = _table()
     start = np.array([[0.0, 0.0], [5.0, 5.0], [-2.0, 0.0]])
-    tr = K.RouteTransport(t, start, np.array([0.0, np.pi / 2, -np.pi / 2]), np.zeros((3, 2)), 1.0, 0.1, yaw_rate_rps=100)
+    tr = K.RouteTransport(t, start, np.array([0.0, np.pi / 2, -np.pi / 2]), np.zeros((3, 2)), 1.0, 0.1,
+                          yaw_rate_rps=100)
     mode = np.array([Mode.IDLE, Mode.MOVE, Mode.MOVE])
     route = np.array([-1, 3, 3])
     for _ in range(100):

@@ -170,7 +170,8 @@ def test_analysis_tables_trace_to_real_records(tmp_path):
     t = tables.table2(frame, "scripted")
     row = t.frame.filter(pl.col("scene") == "home").row(0, named=True)
     ok = frame.filter(pl.col("success"))
-    common = set(ok.filter(pl.col("schedule") == "sequential")["seed"]) & set(ok.filter(pl.col("schedule") == "parallel")["seed"])
+    common = (set(ok.filter(pl.col("schedule") == "sequential")["seed"])
+              & set(ok.filter(pl.col("schedule") == "parallel")["seed"]))
     seq = ok.filter((pl.col("schedule") == "sequential") & pl.col("seed").is_in(sorted(common)))["makespan_s"]
     assert row["pairs"] == len(common)
     assert row["seq_makespan_s"] == pytest.approx(sum(seq) / len(seq), rel=1e-12)

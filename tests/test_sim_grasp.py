@@ -127,7 +127,7 @@ def test_the_compiled_arm_is_unitrees_z1():
     ee = d.site("fetcher_ee").xpos - d.xpos[base]
     assert d.xmat[base].reshape(3, 3).T @ ee == pytest.approx([0.0872, 0, 0.1605], abs=1e-9)
     # actuator limits: URDF efforts (30 N m, joint2 60 N m)
-    for i, n in enumerate(C.ARM_JOINT_NAMES):
+    for n in C.ARM_JOINT_NAMES:
         assert m.actuator(f"fetcher_{n}").forcerange[1] == pytest.approx(60.0 if n == "joint2" else 30.0)
 
 

@@ -24,7 +24,8 @@ def test_differs_across_seeds_and_scenes():
 def test_stable_across_processes():
     # a fixed value: Python's salted hash() would change it between interpreter runs
     assert generator_seed("home", 0) == 1264264003656708608
-    import subprocess, sys
+    import subprocess
+    import sys
     out = subprocess.run([sys.executable, "-c", "from guidefetch.sim.perturb import generator_seed as g;"
                           "print(g('home', 3))"], capture_output=True, text=True, check=True).stdout
     assert int(out) == generator_seed("home", 3)

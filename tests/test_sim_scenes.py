@@ -8,7 +8,7 @@ import pytest
 
 from guidefetch.sim import constants as C
 from guidefetch.sim.model import SENSORS, SEPARATION_CUTOFF_M, build_mission_model, snapshot_sensor_layout
-from guidefetch.sim.registry import SCENES, REGISTRY_DIR, route_end_xy, scene_geometry, schedule_totals_m
+from guidefetch.sim.registry import REGISTRY_DIR, SCENES, route_end_xy, scene_geometry, schedule_totals_m
 from guidefetch.sim.routes import check_clearance, segment_rect_distance_m
 from guidefetch.sim.scene_design import design_geometry
 from guidefetch.sim.world import reset_mission_data
@@ -121,7 +121,10 @@ def test_separation_probe_is_the_base_box(scene):
     support, and the probe never collides."""
     m = build_mission_model(scene)
     d = mujoco.MjData(m)
-    gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+
+    def gid(n):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+
     base, probe, support = gid("object_base"), gid("object_base_probe"), gid("pickup_support")
     assert m.geom_contype[probe] == 0 and m.geom_conaffinity[probe] == 0
     assert m.geom_type[probe] == mujoco.mjtGeom.mjGEOM_MESH

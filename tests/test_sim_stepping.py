@@ -15,7 +15,6 @@ from guidefetch import _core
 from guidefetch.errors import ConfigError
 from guidefetch.runs import Episode, RecordStore, episode_list
 from guidefetch.sim import constants as C
-from guidefetch.sim import controllers as K
 from guidefetch.sim.controllers import ControllerConfig
 from guidefetch.sim.runner import run_batch
 from guidefetch.sim.stepping import EventSchedule, check_stepping, compare_records, rigid_rows

@@ -71,8 +71,8 @@ def test_no_cuda_is_backend_unavailable(monkeypatch):
 
 def test_policy_gait_is_refused_with_a_clear_error():
     from guidefetch.errors import ConfigError
-    from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.backend import WorldSpec
+    from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
 
     with pytest.raises(ConfigError, match="scripted"):
@@ -83,9 +83,9 @@ def test_shared_model_serves_all_scenes_and_batched_fields_match_cpu_models():
     import mujoco
 
     from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.warp_model import BATCHED_FIELDS, shared_mission_model, world_model_fields
     from guidefetch.sim.model import build_mission_model
     from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.warp_model import BATCHED_FIELDS, shared_mission_model, world_model_fields
     from guidefetch.sim.world import apply_perturbation_to_model
 
     shared, per_scene = shared_mission_model(["home", "supermarket", "hospital"])
@@ -156,9 +156,8 @@ def test_static_geom_poses_are_each_worlds_own_scene():
     import mujoco
 
     from guidefetch.sim.backend import WorldSpec
-    from guidefetch.sim.warp_model import (shared_mission_model, static_geom_mask, static_geom_poses,
-                                           world_model_fields)
     from guidefetch.sim.perturb import perturbation
+    from guidefetch.sim.warp_model import shared_mission_model, static_geom_mask, static_geom_poses, world_model_fields
 
     shared, per_scene = shared_mission_model(MIXED)
     f = [world_model_fields(shared, per_scene[s], WorldSpec(s, "parallel", perturbation(s, 0))) for s in MIXED]
@@ -243,7 +242,6 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
     lifting, object pose."""
     import mujoco
 
-    from guidefetch.sim import controllers as K
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_cpu import CpuBackend
     from guidefetch.sim.backend_warp import WarpBackend
@@ -284,8 +282,8 @@ def test_mixed_scene_batch_matches_cpu_backend_through_the_grasp():
     out = {"cpu": [], "warp": []}
     phase_ticks = {m: int(round(gates[k] / tick_s)) for m, k in ((Mode.STAGE, "stage_s"), (Mode.APPROACH, "approach_s"),
                                                                   (Mode.LIFT, "lift_s"))}
-    for mode, nt in ((Mode.STAGE, phase_ticks[Mode.STAGE]), (Mode.APPROACH, phase_ticks[Mode.APPROACH]), (Mode.CLOSE, 30),
-                     (Mode.LIFT, phase_ticks[Mode.LIFT])):
+    for mode, nt in ((Mode.STAGE, phase_ticks[Mode.STAGE]), (Mode.APPROACH, phase_ticks[Mode.APPROACH]),
+                     (Mode.CLOSE, 30), (Mode.LIFT, phase_ticks[Mode.LIFT])):
         for k in range(nt):
             cmd = {"mode": np.tile(np.array([[Mode.IDLE, mode]], np.int32), (n, 1)),
                    "route": np.full((n, 2), -1, np.int32),
@@ -348,7 +346,6 @@ def test_carried_object_sync_and_finished_world_match_the_cpu_backend():
     move, and the finished world's rows and state must stay put. (Warp's CPU device runs the
     threads one after another, so a race between a world's two ``control_tick`` threads can only
     show on a GPU: ``test_gpu_ticks_match_cpu_backend``.)"""
-    from guidefetch.sim import controllers as K
 
     wb, cb = _home_hospital_backends()
     out: dict[str, list] = {"warp": [], "cpu": []}
@@ -378,7 +375,6 @@ def test_event_stepped_rows_match_the_cpu_backend():
     (rigid rows from their anchors, on the device by ``_rigid_row``), worlds held (not advanced,
     each on its own clock), and worlds the physics steps again after being frozen (``_apply_roots``
     restores the frozen state). Every row of every advanced world must equal the CPU backend's."""
-    from guidefetch.sim import controllers as K
 
     wb, cb = _home_hospital_backends()
     n_adv = np.zeros(2, int)
@@ -405,7 +401,6 @@ def test_finished_world_is_parked_out_of_contact_and_nothing_observable_changes(
     unparked (``park_dz_m=0``) it keeps them. Every snapshot row of both worlds is the same either
     way: parking changes nothing the executor sees."""
     from guidefetch import _core
-    from guidefetch.sim import controllers as K
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation
@@ -465,7 +460,8 @@ def test_control_kernel_matches_numpy_controllers():
     geoms = {s: scene_geometry(s) for s in set(scenes)}
     table = K.RouteTable([{k: v["waypoints"] for k, v in geoms[s]["routes"].items()} for s in scenes])
     rng = np.random.default_rng(7)
-    start = {r: np.array([[geoms[s]["starts"][r]["x"], geoms[s]["starts"][r]["y"]] for s in scenes]) for r in ("guider", "fetcher")}
+    start = {r: np.array([[geoms[s]["starts"][r]["x"], geoms[s]["starts"][r]["y"]] for s in scenes])
+             for r in ("guider", "fetcher")}
     syaw = {r: np.array([geoms[s]["starts"][r]["yaw"] for s in scenes]) for r in ("guider", "fetcher")}
     off = {r: rng.uniform(-0.01, 0.01, (n, 2)) for r in ("guider", "fetcher")}
     tr = {r: K.RouteTransport(table, start[r], syaw[r], off[r], 0.22, cfg.turn_blend_m, cfg.yaw_rate_rps) for r in off}
@@ -509,7 +505,8 @@ def test_control_kernel_matches_numpy_controllers():
 
     # a schedule of modes exercising every branch: route moves (incl. reversal turns), arm phases
     plan = ([(Mode.MOVE, 3, Mode.NAVIGATE, 0, Mode.MOVE)] * 120 + [(Mode.STAGE, -1, Mode.IDLE, -1, Mode.STAGE)] * 30 +
-            [(Mode.APPROACH, -1, Mode.IDLE, -1, Mode.APPROACH)] * 30 + [(Mode.CLOSE, -1, Mode.IDLE, -1, Mode.CLOSE)] * 10 +
+            [(Mode.APPROACH, -1, Mode.IDLE, -1, Mode.APPROACH)] * 30 +
+            [(Mode.CLOSE, -1, Mode.IDLE, -1, Mode.CLOSE)] * 10 +
             [(Mode.LIFT, -1, Mode.IDLE, -1, Mode.LIFT)] * 20 + [(Mode.CARRY, 4, Mode.NAVIGATE, 0, Mode.CARRY)] * 120)
     elapsed = 0.0
     prev = None
@@ -671,7 +668,10 @@ def test_separation_kernel_equals_the_cpu_sensor(scene):
     wp.config.quiet = True
     m = build_mission_model(scene)
     d = mujoco.MjData(m)
-    gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+
+    def gid(n):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+
     base, support = gid("object_base"), gid("pickup_support")
     qa = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "handled_cup_joint")]
     sa = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "separation")]

@@ -50,7 +50,8 @@ def test_toml_and_json_agree(tmp_path):
                                      '[grid]\nhold_s = [0.5, 1.0]\ntilt_max_deg = [15.0, 20.0]\n')
     a, b = load_config(tmp_path / "s.json"), load_config(tmp_path / "s.toml")
     assert [v.to_json() for v in a.variants] == [v.to_json() for v in b.variants]
-    assert a.episodes == b.episodes == [Episode("home", 2, "scripted", "parallel"), Episode("home", 3, "scripted", "parallel")]
+    assert a.episodes == b.episodes == [Episode("home", 2, "scripted", "parallel"),
+                                        Episode("home", 3, "scripted", "parallel")]
     # grid: paper(+base) and the 2x2 product, all with the base override
     assert len(a.variants) == 5 and all(v.gates["lift_min_m"] == 0.04 for v in a.variants)
     assert a.variants[0].id == "lift_min_m-0.04"
@@ -89,7 +90,8 @@ def test_unreadable_and_wrong_suffix(tmp_path):
 
 
 def _units(nv=3, ns=5):
-    eps = [Episode(sc, s, "scripted", sh) for sc in ("home", "hospital") for s in range(ns) for sh in ("sequential", "parallel")]
+    eps = [Episode(sc, s, "scripted", sh)
+           for sc in ("home", "hospital") for s in range(ns) for sh in ("sequential", "parallel")]
     return [(f"v{i}", e) for i in range(nv) for e in eps]
 
 

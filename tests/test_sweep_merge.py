@@ -69,7 +69,7 @@ def test_commit_rejects_records_of_another_variant_or_sweep(tmp_path):
     assert m.missing() == {v: {_key(r) for r in a[:4]} for v in ("paper", HOLD.id)}
     bad = copy.deepcopy(a[0])
     bad["success"] = "yes"
-    with pytest.raises(Exception):
+    with pytest.raises(RecordError):
         m.commit("paper", bad)  # check_record refuses a malformed record
     assert not (variant_dir(tmp_path, "paper") / "records.jsonl").exists()
 

@@ -60,13 +60,15 @@ def test_killed_ray_worker_still_yields_every_episode_once(tmp_path):
     log = tmp_path / "sweep.log"
     t0 = time.monotonic()
     p = subprocess.Popen(_sweep(tmp_path, out, "--ray", "--workers", "2", "--shard-size", "4", "--no-analysis"),
-                         stdout=subprocess.PIPE, stderr=open(log, "wb"), start_new_session=True,
+                         stdout=subprocess.PIPE, stderr=open(log, "wb"),  # noqa: SIM115  (the child's stderr)
+                         start_new_session=True,
                          env=os.environ | {"PYTHONUNBUFFERED": "1", "RAY_USAGE_STATS_ENABLED": "0"})
     killed = None
     try:
         while killed is None:
             if p.poll() is not None:
-                pytest.fail(f"sweep ended (rc {p.returncode}) before a worker could be killed:\n{log.read_text()[-3000:]}")
+                pytest.fail(f"sweep ended (rc {p.returncode}) before a worker could be killed:\n"
+                            f"{log.read_text()[-3000:]}")
             if time.monotonic() - t0 > RUN_TIMEOUT_S:
                 pytest.fail("no shard staged a record in time")
             for wj in sorted((out / "staging").glob("shard-*/worker.json")):

@@ -16,8 +16,8 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("rsl_rl")
 pytest.importorskip("tensordict")
 
-from guidefetch.train import config as TC  # noqa: E402
 from guidefetch.sim.policy import ExportedPolicy  # noqa: E402
+from guidefetch.train import config as TC  # noqa: E402
 from guidefetch.train.runner import train_task  # noqa: E402
 
 
@@ -29,7 +29,8 @@ def test_cpu_smoke_two_iterations_checkpoint_log_export(task, tmp_path):
     s = train_task(task, num_envs=8, iterations=2, device="cpu", out=out, quiet=True)
     assert s["iterations"] == 2 and s["physics"] == "cpu"
     assert (out / "checkpoints" / "latest.pt").is_file() and (out / "checkpoints" / "model_2.pt").is_file()
-    rows = list(csv.DictReader(open(out / "log.csv")))
+    with open(out / "log.csv") as f:
+        rows = list(csv.DictReader(f))
     assert [int(r["iteration"]) for r in rows] == [1, 2]
     cfg = TC.default_config(task)
     for name in cfg["rewards"]:                       # reward name = config key = logged metric
@@ -43,7 +44,8 @@ def test_cpu_smoke_two_iterations_checkpoint_log_export(task, tmp_path):
     # resume continues the iteration count and appends to the log
     s2 = train_task(task, num_envs=8, iterations=1, device="cpu", out=out, resume=True, quiet=True)
     assert s2["iterations"] == 3
-    assert [int(r["iteration"]) for r in csv.DictReader(open(out / "log.csv"))] == [1, 2, 3]
+    with open(out / "log.csv") as f:
+        assert [int(r["iteration"]) for r in csv.DictReader(f)] == [1, 2, 3]
 
 
 def test_resume_without_checkpoint_fails_clearly(tmp_path):

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import ast
-import json
 import importlib.util
+import json
 import re
 from pathlib import Path
 
@@ -22,14 +22,14 @@ def _sources() -> list[Path]:
 
 def test_modes_routes_robots_and_fields_are_the_cores():
     assert {m.name: m.value for m in vocab.Mode} == dict(_core.MODES)
-    assert vocab.ROUTES == tuple(_core.ROUTES) and C.ROUTE_NAMES is vocab.ROUTES
-    assert vocab.ROUTE == {r: i for i, r in enumerate(_core.ROUTES)} and vocab.NROUTE == _core.NROUTE
-    assert vocab.ROBOTS == tuple(_core.ROBOTS)
-    assert vocab.SNAPSHOT_FIELDS == tuple(_core.SNAPSHOT_FIELDS) and vocab.NFIELD == _core.NFIELD
+    assert tuple(_core.ROUTES) == vocab.ROUTES and C.ROUTE_NAMES is vocab.ROUTES
+    assert {r: i for i, r in enumerate(_core.ROUTES)} == vocab.ROUTE and vocab.NROUTE == _core.NROUTE
+    assert tuple(_core.ROBOTS) == vocab.ROBOTS
+    assert tuple(_core.SNAPSHOT_FIELDS) == vocab.SNAPSHOT_FIELDS and vocab.NFIELD == _core.NFIELD
     for i, name in enumerate(_core.SNAPSHOT_FIELDS):
         assert vocab.Field[name.upper()] == i
-    assert vocab.Field.OBJECT == _core.SNAPSHOT_FIELDS.index("object_x")
-    assert vocab.Field.OBJECT_Q == _core.SNAPSHOT_FIELDS.index("object_qw")
+    assert _core.SNAPSHOT_FIELDS.index("object_x") == vocab.Field.OBJECT
+    assert _core.SNAPSHOT_FIELDS.index("object_qw") == vocab.Field.OBJECT_Q
     assert all(isinstance(m, vocab.Mode) for m in K.MOVING_MODES)
 
 
@@ -59,7 +59,8 @@ def test_no_source_types_a_vocabulary_out_again():
         "modes": r"IDLE,\s*NAVIGATE,\s*MOVE|=\s*range\(11\)",
         "robots": r'\(\s*"guider",\s*"fetcher"\s*\)\s*$',
         "skills": r'"navigate",\s*"move",\s*"grasp",\s*"carry"',
-        "gates": r'"hold\.retained_rise",\s*"hold\.contact_fraction"|^\s*\w+\s*=\s*"(plan\.invalid|hold\.\w+|\w+\.timeout)"\s*$',
+        "gates": r'"hold\.retained_rise",\s*"hold\.contact_fraction"'
+                 r'|^\s*\w+\s*=\s*"(plan\.invalid|hold\.\w+|\w+\.timeout)"\s*$',
     }
     found = []
     for path in _sources():

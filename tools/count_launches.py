@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import warp as wp
 
-    setattr(wp.config, "quiet", True)
+    setattr(wp.config, "quiet", True)  # noqa: B010  (not in warp's config stubs)
     from guidefetch.sim.backend import WorldSpec
     from guidefetch.sim.backend_warp import WarpBackend
     from guidefetch.sim.perturb import perturbation

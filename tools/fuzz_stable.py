@@ -61,7 +61,7 @@ def run_libfuzzer(args) -> dict:
     seeds = [d for d in (FUZZ / "seeds", FUZZ / "corpus" / TARGET) if d.is_dir()]
     cmd = [str(binary), f"-artifact_prefix={artifacts}/", "-max_len=4096", "-timeout=5", "-rss_limit_mb=2048",
            f"-max_total_time={int(args.wall_s)}", "-print_final_stats=1", str(corpus), *map(str, seeds)]
-    log = open(work / "fuzz.log", "w")
+    log = open(work / "fuzz.log", "w")  # noqa: SIM115  (the fuzzer's stdout while it runs; closed below)
     p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
     t0, cpu = time.monotonic(), 0.0
     while p.poll() is None:

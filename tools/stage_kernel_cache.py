@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import warp as wp
 
-    setattr(wp.config, "quiet", True)
+    setattr(wp.config, "quiet", True)  # noqa: B010  (not in warp's config stubs)
     wp.init()
     from guidefetch import _core
     from guidefetch.commands.bench import paper_cycle

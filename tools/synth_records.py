@@ -149,21 +149,25 @@ def _record(scene: str, seed: int, prov: str, schedule: str, case: dict | None, 
                              "prompt_tokens": int(rng.integers(600, 700)),
                              "completion_tokens": int(rng.integers(120, 200)), "finish_reason": "stop",
                              "outcome": "rejected" if invalid else "accepted",
-                             "errors": [{"rule": "skill.unknown", "message": "skill 'fly' is not registered"}] if invalid else []}],
+                             "errors": [{"rule": "skill.unknown", "message": "skill 'fly' is not registered"}]
+                             if invalid else []}],
                "fallback": False, "replay": False}
         if invalid:
             raw = bad
     base = {"schema_version": 1, "episode_id": f"{scene}-s{seed:02d}-{prov}-{schedule}",
             "scene": scene, "seed": seed, "provenance": prov, "schedule": schedule, "backend": "cpu",
-            "perturbation": {"start_offset_m": float(rng.uniform(0, 0.01)), "object_dx_m": float(rng.uniform(-0.0015, 0.0015)),
-                             "object_yaw_deg": float(rng.uniform(-0.5, 0.5)), "object_mass_kg": float(rng.uniform(0.005, 0.00525))},
+            "perturbation": {"start_offset_m": float(rng.uniform(0, 0.01)),
+                             "object_dx_m": float(rng.uniform(-0.0015, 0.0015)),
+                             "object_yaw_deg": float(rng.uniform(-0.5, 0.5)),
+                             "object_mass_kg": float(rng.uniform(0.005, 0.00525))},
             "config": {"gates": GATES, "controller": {"ik_damping": 0.05}, "sim": {"dt_s": 0.005}},
             "timings": {"wall_s": float(rng.uniform(20, 60)), "plan_s": float(rng.uniform(0.001, 0.01))},
             "code_version": "synthetic"}
     if invalid:
         return base | {
             "plan": {"raw": raw, "normalized": None,
-                     "validation": {"accepted": False, "errors": [{"rule": "skill.unknown", "message": "skill 'fly' is not registered"}]},
+                     "validation": {"accepted": False,
+                                    "errors": [{"rule": "skill.unknown", "message": "skill 'fly' is not registered"}]},
                      "levels": [], "agreement_with_scripted": False},
             "llm": llm, "actions": [],
             "terminal": {k: False for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},

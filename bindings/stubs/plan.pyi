@@ -1,4 +1,5 @@
-# --- plan core: registry, plan, validate, mutate, compile, record (bindings/src/{registry,plan,validate,mutate,compile,record}.rs)
+# --- plan core: registry, plan, validate, mutate, compile, record
+#     (bindings/src/{registry,plan,validate,mutate,compile,record}.rs)
 # JSON crosses the boundary as str. Errors: guidefetch.errors (PlanParseError, PlanValidationError,
 # RegistryError, ConfigError, RecordError), each with .violations = [{"rule", "message"}].
 
@@ -44,7 +45,8 @@ def compile_plan(normalized_plan_json: str, schedule: str) -> str:
     Raises PlanParseError (malformed plan) or PlanValidationError (wrong level shape)."""
 
 def mutation_test() -> str:
-    """{"controls": [...], "mutants": [{"id", "category", "schedule", "edit", "rejected", "rules"}], "summary": {...}}."""
+    """{"controls": [...], "mutants": [{"id", "category", "schedule", "edit", "rejected", "rules"}],
+    "summary": {...}}."""
 
 def check_record(record_json: str) -> str:
     """Validate a run record (schema_version 1) and return its canonical JSON. Raises RecordError."""

@@ -8,7 +8,8 @@ The research API (``docs/API.md``): :class:`Experiment` → :meth:`Experiment.ru
 (``records``, ``tables()``, ``summary()``), :func:`load_run`; typed configurations
 :class:`GateConfig`, :class:`ControllerConfig`, :class:`LLMConfig`; plan sources
 :class:`PlanRequest`, :class:`Planner`, :class:`FunctionPlanner`, :class:`ScriptedPlanner`,
-:class:`LLMPlanner`; scenes from files, :class:`Scene` (``docs/SCENES.md``). They are imported on first use, so ``import guidefetch`` stays light.
+:class:`LLMPlanner`; scenes from files, :class:`Scene` (``docs/SCENES.md``). They are imported on
+first use, so ``import guidefetch`` stays light.
 """
 from __future__ import annotations
 
@@ -26,13 +27,22 @@ from guidefetch.errors import (
     SceneError,
     ShapeError,
 )
+
 if TYPE_CHECKING:
-    from guidefetch.scene import Scene
-    from guidefetch.api import Experiment, Run, load_run
-    from guidefetch.configs import GateConfig, LLMConfig
-    from guidefetch.planners import (FunctionPlanner, LLMPlanner, Planner, PlanRequest, RegistryView,
-                                     ScriptedPlanner)
-    from guidefetch.sim.controllers import ControllerConfig
+    # for type checkers: the lazily imported public names (``_LAZY``), re-exported
+    from guidefetch.api import Experiment as Experiment
+    from guidefetch.api import Run as Run
+    from guidefetch.api import load_run as load_run
+    from guidefetch.configs import GateConfig as GateConfig
+    from guidefetch.configs import LLMConfig as LLMConfig
+    from guidefetch.planners import FunctionPlanner as FunctionPlanner
+    from guidefetch.planners import LLMPlanner as LLMPlanner
+    from guidefetch.planners import Planner as Planner
+    from guidefetch.planners import PlanRequest as PlanRequest
+    from guidefetch.planners import RegistryView as RegistryView
+    from guidefetch.planners import ScriptedPlanner as ScriptedPlanner
+    from guidefetch.scene import Scene as Scene
+    from guidefetch.sim.controllers import ControllerConfig as ControllerConfig
 
 __version__ = _core.__version__
 SCENES = ("home", "supermarket", "hospital")

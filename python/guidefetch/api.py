@@ -27,16 +27,26 @@ import hashlib
 import json
 import math
 import sys
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import polars as pl
 
 from guidefetch import _core
 from guidefetch.configs import GateConfig, LLMConfig
 from guidefetch.errors import ConfigError, RecordError
-from guidefetch.planners import (ONLINE, RESERVED_LABELS, SCRIPTED, LLMPlanner, Planner, PlannerLike,
-                                 ScriptedPlanner, _check_label, as_planner)
+from guidefetch.planners import (
+    ONLINE,
+    RESERVED_LABELS,
+    SCRIPTED,
+    LLMPlanner,
+    Planner,
+    PlannerLike,
+    ScriptedPlanner,
+    _check_label,
+    as_planner,
+)
 from guidefetch.runs import SCHEDULES, Episode, RecordStore, episode_list
 from guidefetch.sim.controllers import ControllerConfig
 
@@ -113,7 +123,8 @@ def _plan_sources(provenance: Any, planner: Any) -> tuple[list[str], Planner | N
     others = [x for x in labels if x != SCRIPTED]
     if len(others) > 1:
         raise ConfigError(f"provenance {labels}: a run holds the scripted plans and at most one other plan source "
-                          f"(records are keyed by scene, seed, provenance and schedule, and {' and '.join(map(repr, others))} "
+                          f"(records are keyed by scene, seed, provenance and schedule, and "
+                          f"{' and '.join(map(repr, others))} "
                           "would both be 'online' episodes); run each as its own Experiment and compare their records")
     if not others:
         if planner is not None and not isinstance(planner, ScriptedPlanner):
@@ -255,11 +266,12 @@ class Experiment:
     def __len__(self) -> int:
         return len(self.episodes)
 
-    def replace(self, **changes: Any) -> "Experiment":
+    def replace(self, **changes: Any) -> Experiment:
         """A new experiment with some arguments changed, e.g. ``exp.replace(gates=GateConfig(hold_s=2.0))``."""
         unknown = sorted(set(changes) - set(self._args))
         if unknown:
-            raise ConfigError(f"Experiment.replace: unknown argument(s) {unknown}; expected some of {sorted(self._args)}")
+            raise ConfigError(f"Experiment.replace: unknown argument(s) {unknown}; "
+                              f"expected some of {sorted(self._args)}")
         return Experiment(**(self._args | changes))
 
     def plan_source(self) -> dict[str, Any]:
@@ -278,8 +290,9 @@ class Experiment:
                 "perturbation_scale": self.perturbation_scale, "episodes": len(self.episodes)}
 
     def __repr__(self) -> str:
-        seeds = (f"{self.seeds[0]}..{self.seeds[-1]}" if list(self.seeds) == list(range(self.seeds[0], self.seeds[-1] + 1))
-                 and len(self.seeds) > 2 else ",".join(map(str, self.seeds)))
+        seeds = (f"{self.seeds[0]}..{self.seeds[-1]}"
+                 if list(self.seeds) == list(range(self.seeds[0], self.seeds[-1] + 1)) and len(self.seeds) > 2
+                 else ",".join(map(str, self.seeds)))
         parts = [f"scenes={','.join(self.scenes)}", f"seeds={seeds}", f"schedules={','.join(self.schedules)}",
                  f"provenance={','.join(self.labels)}", f"{len(self.episodes)} episodes", f"backend={self.backend!r}",
                  f"stepping={self.stepping!r}"]
@@ -306,7 +319,7 @@ class Experiment:
         return path
 
     # -- running ---------------------------------------------------------------------------------
-    def run(self, out: str | Path | None = None, *, resume: bool = False, progress: bool = True) -> "Run":
+    def run(self, out: str | Path | None = None, *, resume: bool = False, progress: bool = True) -> Run:
         """Run every episode as one batch into ``out`` and return the :class:`Run`.
 
         ``out``: the run directory; default a new ``runs/<date>-<time>-<config hash>`` under the
@@ -424,12 +437,12 @@ class Run:
         f = self.path / "manifest.json"
         return json.loads(f.read_text()) if f.is_file() else None
 
-    def reload(self) -> "Run":
+    def reload(self) -> Run:
         """Forget what was read (e.g. after a resume appended records); the next access reads again."""
         self._loaded, self._records, self._tables = None, None, {}
         return self
 
-    def _load(self) -> "LoadResult":
+    def _load(self) -> LoadResult:
         if self._loaded is None:
             from guidefetch.analysis.load import load_runs
 

@@ -19,7 +19,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from typing import Any, Mapping, TypeVar
+from collections.abc import Mapping
+from typing import Any, TypeVar
 
 from guidefetch import _core
 from guidefetch.errors import ConfigError
@@ -140,7 +141,7 @@ class GateConfig:
         return _DEFAULTS | {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     @classmethod
-    def from_json(cls, obj: Mapping[str, Any] | str) -> "GateConfig":
+    def from_json(cls, obj: Mapping[str, Any] | str) -> GateConfig:
         """From a dict or JSON text naming any subset of the fields (the rest keep the paper's
         values), e.g. a record's ``config.gates`` or the CLI's ``--gates``. Unknown names, wrong
         types and bad values raise the core's :class:`ConfigError`."""
@@ -152,7 +153,7 @@ class GateConfig:
         """The fields that differ from the paper's values."""
         return {k: v for k, v in self.to_json().items() if v != _DEFAULTS.get(k)}
 
-    def replace(self, **changes: float) -> "GateConfig":
+    def replace(self, **changes: float) -> GateConfig:
         """A copy with ``changes`` applied (validated)."""
         return dataclasses.replace(self, **changes)
 
@@ -186,7 +187,7 @@ class LLMConfig(ClientConfig):
         super().__post_init__()
 
     @classmethod
-    def from_env(cls, **fields: Any) -> "LLMConfig":
+    def from_env(cls, **fields: Any) -> LLMConfig:
         """As the command line: ``fields`` win, then the ``GUIDEFETCH_LLM_*`` environment, and with
         no endpoint anywhere the embedded model. ``None`` values are ignored."""
         cfg = cls.resolve(**fields)
@@ -194,19 +195,19 @@ class LLMConfig(ClientConfig):
         return cfg
 
     @classmethod
-    def paper(cls, **fields: Any) -> "LLMConfig":
+    def paper(cls, **fields: Any) -> LLMConfig:
         """The paper's online condition (``--protocol paper``): prompt-only, one request a plan."""
         return cls(**(fields | ClientConfig.protocol_overrides("paper", fields.get("max_attempts"),
                                                                fields.get("use_schema"))))
 
     @classmethod
-    def constrained(cls, **fields: Any) -> "LLMConfig":
+    def constrained(cls, **fields: Any) -> LLMConfig:
         """``--protocol constrained``: the plan JSON schema, re-asks with the validator's messages."""
         return cls(**(fields | ClientConfig.protocol_overrides("constrained", fields.get("max_attempts"),
                                                                fields.get("use_schema"))))
 
     @classmethod
-    def from_json(cls, obj: Mapping[str, Any] | str) -> "LLMConfig":
+    def from_json(cls, obj: Mapping[str, Any] | str) -> LLMConfig:
         """From a dict or JSON text of fields (:meth:`to_json`'s output, or a subset of it).
         A record's ``config.llm`` holds the plan-source fields and its ``protocol`` (derived from
         them, so it is checked rather than set)."""
@@ -219,7 +220,8 @@ class LLMConfig(ClientConfig):
         cfg = cls(**data)
         if protocol is not None and protocol != cfg.protocol:
             raise ConfigError(f"llm: protocol {protocol!r} does not match max_attempts {cfg.max_attempts} and "
-                              f"use_schema {cfg.use_schema} (which make {protocol_of(cfg.max_attempts, cfg.use_schema)!r})")
+                              f"use_schema {cfg.use_schema} "
+                              f"(which make {protocol_of(cfg.max_attempts, cfg.use_schema)!r})")
         return cfg
 
     def __repr__(self) -> str:

@@ -32,7 +32,6 @@ from guidefetch._core import (
 )
 
 
-
 class LLMRequestError(GuideFetchError):
     """A chat request failed after its bounded retries; ``violations`` holds every error seen
     (rule ids ``llm.*``), ``latency_s`` the time spent."""

@@ -39,9 +39,10 @@ import dataclasses
 import json
 import re
 import time
-from functools import lru_cache
+from collections.abc import Callable, Mapping, Sequence
+from functools import cache
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from guidefetch.errors import ConfigError, PlannerError
 
@@ -99,7 +100,7 @@ class RegistryView:
         return json.loads(_core.registry_json(self.scene))
 
 
-@lru_cache(maxsize=None)
+@cache
 def registry_view(scene: str) -> RegistryView:
     """The :class:`RegistryView` of a registered scene (the same ids the prompt lists)."""
     from guidefetch.llm.prompts import scene_view
@@ -315,7 +316,7 @@ def _ask(planner: Planner, req: PlanRequest) -> tuple[str, float]:
     return text, time.monotonic() - t0
 
 
-def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templates: str = "rotated") -> "PlanOutcome":
+def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templates: str = "rotated") -> PlanOutcome:
     """One plan of a custom planner, through the same parser, normalizer and validator as an LLM's
     answer; returns the runner's :class:`~guidefetch.sim.runner.PlanOutcome` (with the record's
     ``llm`` section)."""
@@ -364,7 +365,7 @@ def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templat
 
 
 def plan_episodes(episodes: Sequence[Any], planner: Planner, templates: str = "rotated",
-                  progress: bool = True) -> "dict[tuple, PlanOutcome]":
+                  progress: bool = True) -> dict[tuple, PlanOutcome]:
     """Plans of ``planner`` for ``episodes`` (``runs.Episode``), keyed by episode key, made
     ``planner.concurrency`` at a time; the outcomes do not depend on the concurrency."""
     from concurrent.futures import ThreadPoolExecutor

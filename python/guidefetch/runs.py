@@ -18,8 +18,9 @@ import math
 import os
 import subprocess
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import IO, Iterable, Iterator
+from typing import IO
 
 from guidefetch.errors import ConfigError, RecordError
 
@@ -121,7 +122,7 @@ def try_lock_exclusive(path: Path, note: str = "") -> IO | None:
     into the file for whoever finds it locked."""
     import fcntl
 
-    f = open(path, "a+")
+    f = open(path, "a+")  # noqa: SIM115  (returned open: the caller holds the lock until it closes it)
     try:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:

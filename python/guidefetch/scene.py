@@ -90,7 +90,8 @@ class Scene:
                 _core.register_scene(json.dumps(doc))
             except RegistryError as e:
                 raise SceneError(f"scene files {rpath}: the core refused the registry: {e}",
-                                 [{"rule": "scene.registry", "field": "registry", "message": f"registry: {e}"}]) from None
+                                 [{"rule": "scene.registry", "field": "registry",
+                                   "message": f"registry: {e}"}]) from None
         scene = cls(name, "files", digest, rpath, lpath)
         _LOADED[name] = scene
         return scene

@@ -51,4 +51,5 @@ Field = enum.IntEnum("Field", _field_members())  # type: ignore[misc]
 Field.__doc__ = ("Snapshot column indices (``guidefetch._core.SNAPSHOT_FIELDS``); ``OBJECT`` is "
                  "``object_x``'s column, ``OBJECT_Q`` is ``object_qw``'s.")
 
-__all__ = ["Mode", "Gate", "Skill", "SKILLS", "ROUTES", "ROUTE", "NROUTE", "ROBOTS", "SNAPSHOT_FIELDS", "NFIELD", "Field"]
+__all__ = ["Mode", "Gate", "Skill", "SKILLS", "ROUTES", "ROUTE", "NROUTE", "ROBOTS", "SNAPSHOT_FIELDS", "NFIELD",
+           "Field"]

@@ -142,7 +142,8 @@ def failure_figure(df: pl.DataFrame):
     colors = gate_colors(gates)
     bottom = np.zeros(len(groups))
     for g in gates:
-        counts = np.array([cases.filter((pl.col("gate") == g) & (pl.col("scene") == sc) & (pl.col("schedule") == sch)).height
+        counts = np.array([cases.filter((pl.col("gate") == g) & (pl.col("scene") == sc)
+                                        & (pl.col("schedule") == sch)).height
                            for sc, sch in groups], float)
         ax.bar(range(len(groups)), counts, 0.7, bottom=bottom, color=colors[g], label=g, edgecolor="white", lw=0.5)
         bottom += counts
@@ -420,7 +421,7 @@ def hold_traces(records: list[dict], out_dir: Path, episodes: list[str] | None =
         fig, axes1 = plt.subplots(len(TRACE_PANELS), 1, figsize=(5.2, 7.6), sharex=True)
         for ax, (key, label, scale) in zip(axes1, TRACE_PANELS):
             ax.plot(a["t"], a[key] * scale, color=FETCHER, lw=1.4)
-            for v, name in _thresholds(r)[key]:
+            for v, _name in _thresholds(r)[key]:
                 ax.axhline(v, color="k", ls="--", lw=0.8)
             ax.set_ylabel(label, fontsize=8)
         axes1[-1].set_xlabel("time since lift start [s]")
@@ -444,7 +445,7 @@ def hold_trace_figure(records: list[dict]):
         n = max(len(a["t"]) for a in arrs)
         grid = next(a["t"] for a in arrs if len(a["t"]) == n)
 
-        def padded(key, scale):   # episodes that ended early (a failed lift) are NaN after their end
+        def padded(key, scale, arrs=arrs, n=n):   # episodes that ended early (a failed lift) are NaN after their end
             Y = np.full((len(arrs), n), np.nan)
             for k, a in enumerate(arrs):
                 Y[k, :len(a[key])] = a[key] * scale
@@ -526,7 +527,8 @@ def outcome_stills(records: list[dict], out_dir: Path, size: tuple[int, int] = (
         ax.imshow(img)
         ax.set_axis_off()
         lift = r.get("lift") or {}
-        ax.set_title(f"{c.replace('verified_retention', 'verified retention')}: {r['episode_id']}\nt = {info['time_s']:.2f} s, "
+        ax.set_title(f"{c.replace('verified_retention', 'verified retention')}: {r['episode_id']}\n"
+                     f"t = {info['time_s']:.2f} s, "
                      f"rise {1e3 * (lift.get('retained_rise_m') or float('nan')):.1f} mm, "
                      f"tilt {lift.get('max_tilt_deg') or float('nan'):.1f} deg", fontsize=8)
         paths += _save(fig, out_dir, f"outcome_{c.replace('.', '_')}")

@@ -42,7 +42,6 @@ import numpy as np
 import polars as pl
 
 from guidefetch.analysis import stats
-from guidefetch.vocab import Gate
 from guidefetch.analysis.config import (
     BOOTSTRAP_RESAMPLES,
     CONFIDENCE,
@@ -53,6 +52,7 @@ from guidefetch.analysis.config import (
     SCHEDULE_ORDER,
     SIGNFLIP_DRAWS,
 )
+from guidefetch.vocab import Gate
 
 ALL = "All"  # the row over every scene
 
@@ -139,7 +139,8 @@ def table1(df: pl.DataFrame, success_frame: pl.DataFrame | None = None) -> Table
                                                                                nulls_last=True).rows()
                   if online.height else [])
     for protocol, templates in conditions:
-        cond = online.filter(pl.col("llm.protocol").eq_missing(protocol) & pl.col("llm.templates").eq_missing(templates))
+        cond = online.filter(pl.col("llm.protocol").eq_missing(protocol)
+                             & pl.col("llm.templates").eq_missing(templates))
         label = "online" if protocol is None and templates is None else f"online ({protocol}, {templates})"
         paired = cond.join(scripted.select("scene", "seed", "schedule"), on=["scene", "seed", "schedule"], how="semi")
         k = int(paired.get_column("plan.agreement_with_scripted").fill_null(False).sum())
@@ -208,7 +209,8 @@ def common_success_pairs(df: pl.DataFrame, provenance: str) -> pl.DataFrame:
         pl.col("makespan_s"),
         pl.col("paths_m.total").alias("distance_m"),
         pl.col("segments_m.fetcher.start_final").alias("unloaded_visit_m"),
-        pl.sum_horizontal("segments_m.fetcher.final_pickup", "segments_m.fetcher.start_pickup").alias("pickup_approach_m"),
+        pl.sum_horizontal("segments_m.fetcher.final_pickup", "segments_m.fetcher.start_pickup")
+        .alias("pickup_approach_m"),
         pl.col("segments_m.fetcher.pickup_final").alias("loaded_delivery_m"),
         pl.col("segments_m.guider.start_final").alias("guider_route_m"),
     ]
@@ -238,7 +240,8 @@ def table2(df: pl.DataFrame, provenance: str, *, seed: int = DEFAULT_SEED,
             s, p = succ, pairs
         else:
             s, p = succ.filter(pl.col("scene") == scene), pairs.filter(pl.col("scene") == scene)
-        ks = {sch: (int(s.filter(pl.col("schedule") == sch)["k"].sum()), int(s.filter(pl.col("schedule") == sch)["n"].sum()))
+        ks = {sch: (int(s.filter(pl.col("schedule") == sch)["k"].sum()),
+                    int(s.filter(pl.col("schedule") == sch)["n"].sum()))
               for sch in SCHEDULE_ORDER}
         tseq = p.get_column("makespan_s_seq").to_numpy()
         tpar = p.get_column("makespan_s_par").to_numpy()
@@ -262,7 +265,8 @@ def table2(df: pl.DataFrame, provenance: str, *, seed: int = DEFAULT_SEED,
         "Seq. [s]": fnum(r["seq_makespan_s"]), "Par. [s]": fnum(r["par_makespan_s"]),
         "Ratio": fratio(r["ratio"]), "Saving": fpct(r["saving"]),
         "Seq. [m]": fnum(r["seq_distance_m"]), "Par. [m]": fnum(r["par_distance_m"]),
-        "Reduction [s] (95% CI)": f"{fnum(r['reduction_s'])} [{fnum(r['reduction_ci_lo_s'])}, {fnum(r['reduction_ci_hi_s'])}]",
+        "Reduction [s] (95% CI)": f"{fnum(r['reduction_s'])} "
+                                  f"[{fnum(r['reduction_ci_lo_s'])}, {fnum(r['reduction_ci_hi_s'])}]",
         "Sign-flip p": fp(r["sign_flip_p"]),
     } for r in frame.iter_rows(named=True)])
     o = frame.row(frame.height - 1, named=True)
@@ -310,7 +314,9 @@ def discordance(df: pl.DataFrame) -> Table:
            (~s & p).sum().alias("par_only"), (~s & ~p).sum().alias("neither")]
     per = wide.group_by("provenance", "scene").agg(agg)
     tot = wide.group_by("provenance").agg(agg).with_columns(pl.lit(ALL).alias("scene")).select(per.columns)
-    frame = (pl.concat([per, tot]).with_columns(pl.col(c).cast(pl.Int64) for c in ("matched_seeds", "both", "seq_only", "par_only", "neither"))
+    frame = (pl.concat([per, tot])
+             .with_columns(pl.col(c).cast(pl.Int64)
+                           for c in ("matched_seeds", "both", "seq_only", "par_only", "neither"))
              .with_columns((pl.col("seq_only") + pl.col("par_only")).alias("discordant"))
              .sort(_rank("provenance", PROVENANCE_ORDER), _rank("scene", (*SCENE_ORDER, ALL)), "scene"))
     disp = frame.select(pl.col("provenance").alias("Provenance"), pl.col("scene").alias("Scene"),
@@ -341,7 +347,8 @@ def failure_cases(df: pl.DataFrame) -> pl.DataFrame:
     return (cases.filter(pl.col("n_failed") > 0)
             .with_columns(((pl.col("n_failed") == pl.col("n_episodes")) & (pl.col("n_gates") == 1)).alias("concordant"),
                           pl.col("checks").list.set_difference(pl.concat_list(pl.col("gate"))).alias("also_failed"))
-            .select("scene", "schedule", "seed", "gate", "also_failed", "provenances_failed", "n_episodes", "concordant")
+            .select("scene", "schedule", "seed", "gate", "also_failed", "provenances_failed", "n_episodes",
+                    "concordant")
             .sort(_rank("scene", SCENE_ORDER), "scene", _rank("schedule", SCHEDULE_ORDER), "seed"))
 
 
@@ -359,8 +366,10 @@ def failure_taxonomy(df: pl.DataFrame) -> Table:
             "parallel": int((c["schedule"] == "parallel").sum()),
             "cases": c.height,
             "concordant_cases": int(c["concordant"].sum()),
-            "scripted_episodes": int(episodes.filter((pl.col("first_failed_gate") == gate) & (pl.col("provenance") == "scripted")).height),
-            "online_episodes": int(episodes.filter((pl.col("first_failed_gate") == gate) & (pl.col("provenance") == "online")).height),
+            "scripted_episodes": int(episodes.filter((pl.col("first_failed_gate") == gate)
+                                                     & (pl.col("provenance") == "scripted")).height),
+            "online_episodes": int(episodes.filter((pl.col("first_failed_gate") == gate)
+                                                   & (pl.col("provenance") == "online")).height),
             "also_failed": "; ".join(f"{r['also_failed']} ({r['count']})" for r in also.iter_rows(named=True)),
         })
     schema = {"gate": pl.Utf8, "sequential": pl.Int64, "parallel": pl.Int64, "cases": pl.Int64,
@@ -518,7 +527,8 @@ def primary_frame(df: pl.DataFrame) -> pl.DataFrame:
     if len(conds) <= 1:
         return df
     p, t = conds[0]
-    keep = (pl.col("provenance") != "online") | (pl.col("llm.protocol").eq_missing(p) & pl.col("llm.templates").eq_missing(t))
+    keep = (pl.col("provenance") != "online") | (pl.col("llm.protocol").eq_missing(p)
+                                                 & pl.col("llm.templates").eq_missing(t))
     return df.filter(keep)
 
 

@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
     tm = res.timings_s
-    print(f"{res.load.frame.height} episodes from {len(res.load.sources)} run(s); wrote {len(res.files)} files to {res.out_dir}")
+    print(f"{res.load.frame.height} episodes from {len(res.load.sources)} run(s); "
+          f"wrote {len(res.files)} files to {res.out_dir}")
     print("time: " + ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in tm.items()))
     return 0

@@ -28,10 +28,12 @@ from typing import Any
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("bench", help="physics-only latency, harness overhead and reproduction wall vs the physics floor")
+    p = sub.add_parser("bench",
+                       help="physics-only latency, harness overhead and reproduction wall vs the physics floor")
     p.add_argument("--backend", default="cpu", choices=["cpu", "warp"])
     p.add_argument("--worlds", default="360", help="comma-separated batch sizes, e.g. 360,1024,4096")
-    p.add_argument("--physics-only", action="store_true", help="measure the physics step latency only (no mission loop)")
+    p.add_argument("--physics-only", action="store_true",
+                   help="measure the physics step latency only (no mission loop)")
     p.add_argument("--threads", type=int, default=None, help="CPU backend threads (default: all cores)")
     p.add_argument("--repeats", type=int, default=30, help="timed repeats of the physics-only measurement")
     p.add_argument("--json", default=None, help="also write the results as JSON to this file")

@@ -58,6 +58,8 @@ def run(args) -> int:
 
 def render_episode(rec: dict, args):
     import guidefetch.sim  # noqa: F401  (selects the offscreen GL backend before mujoco loads)
+
+    # isort: split
     import mujoco
     import numpy as np
 
@@ -70,7 +72,7 @@ def render_episode(rec: dict, args):
     every = 1
     ex = None
     stopped = False
-    for be, ex, commands, simulated in replay(rec):
+    for be, ex, _commands, simulated in replay(rec):  # noqa: B007  (ex: the last one is read after the loop)
         if renderer is None:
             m = be.models[0]
             d = mujoco.MjData(m)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 
 def add_parser(subparsers) -> None:
@@ -70,7 +71,8 @@ def run_place(args: argparse.Namespace) -> int:
     from guidefetch.sim.scene_files import read_json
 
     lay = read_json(args.layout, "layout")
-    sup = lay.get("support")
+    # Unchecked JSON: a missing or malformed support raises TypeError/KeyError below.
+    sup: Any = lay.get("support")
     try:
         place = pickup_placement(sup["center"], sup["half_size"], sup["height_m"], args.face)
     except (TypeError, KeyError):

@@ -8,7 +8,8 @@ import sys
 
 def add_parser(sub) -> None:
     p = sub.add_parser("sweep", help="run a sweep file (threshold variants x episodes), optionally on Ray")
-    p.add_argument("config", metavar="CONFIG", help="sweep file (.toml or .json), e.g. sweeps/threshold_sensitivity.toml")
+    p.add_argument("config", metavar="CONFIG",
+                   help="sweep file (.toml or .json), e.g. sweeps/threshold_sensitivity.toml")
     p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                    help="run on Ray: a local cluster without ADDRESS, else ray.init(address=ADDRESS)")
     p.add_argument("--workers", type=int, default=None,

@@ -24,7 +24,6 @@ from __future__ import annotations
 import email.utils
 import http.client
 import json
-import socket
 import threading
 import time
 from urllib.parse import urlsplit
@@ -184,7 +183,7 @@ class HTTPChatClient:
             wait_s = None
             try:
                 text = _post_json(self.url, body, timeout_s)
-            except (TimeoutError, socket.timeout) as e:
+            except TimeoutError as e:
                 errors.append({"rule": "llm.timeout",
                                "message": f"no complete response from {self.url} within {timeout_s:.2f} s ({e})"})
             except _HTTPStatus as e:

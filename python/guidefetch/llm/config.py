@@ -98,7 +98,7 @@ class ClientConfig:
 
     @classmethod
     def resolve(cls, endpoint: str | None = None, model: str | None = None, api: str | None = None,
-                env: Mapping[str, str] | None = None, **overrides) -> "ClientConfig":
+                env: Mapping[str, str] | None = None, **overrides) -> ClientConfig:
         """Flags win over the environment; no endpoint anywhere means the embedded model.
 
         ``overrides`` with value None are ignored so CLI flags can be passed straight through.
@@ -139,7 +139,8 @@ class ClientConfig:
         want = dict(PROTOCOLS[protocol])
         if protocol == "constrained" and max_attempts is not None:
             if max_attempts < 2:
-                raise ConfigError(f"--protocol constrained re-asks: expected --llm-max-attempts >= 2, found {max_attempts}")
+                raise ConfigError("--protocol constrained re-asks: expected --llm-max-attempts >= 2, "
+                                  f"found {max_attempts}")
             want["max_attempts"] = max_attempts
         elif max_attempts is not None and max_attempts != want["max_attempts"]:
             raise ConfigError(f"--protocol {protocol} sends {want['max_attempts']} request(s) a plan; "

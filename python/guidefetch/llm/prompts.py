@@ -13,12 +13,11 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 from guidefetch import SCHEDULES, vocab
 from guidefetch.errors import ConfigError, RegistryError
-from guidefetch.llm.templates import (CUSTOM_TEMPLATE_ID, N_TEMPLATES, PARAPHRASES, TEMPLATES, paraphrase_id,
-                                       template_id)
+from guidefetch.llm.templates import CUSTOM_TEMPLATE_ID, N_TEMPLATES, PARAPHRASES, TEMPLATES, paraphrase_id, template_id
 
 # the mission vocabulary, in the core's (paper §3) order
 SKILLS = vocab.SKILLS
@@ -72,7 +71,7 @@ def _one_of_kind(items: list[dict], kind: str, where: str) -> str:
     return found[0]
 
 
-@lru_cache(maxsize=None)
+@cache
 def scene_view(scene: str) -> SceneView:
     from guidefetch import _core
 

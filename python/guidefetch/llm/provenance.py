@@ -30,17 +30,16 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 
-from guidefetch.errors import PlanParseError, PlanValidationError
+from guidefetch.errors import LLMRequestError, PlanParseError, PlanValidationError
 from guidefetch.llm.base import Deadline
-from guidefetch.vocab import Gate
-from guidefetch.errors import LLMRequestError
 from guidefetch.llm.clients import make_client
 from guidefetch.llm.config import ClientConfig
 from guidefetch.llm.prompts import build_prompt, reask_message
 from guidefetch.llm.schema import plan_json_schema
 from guidefetch.llm.templates import PARAPHRASES
+from guidefetch.vocab import Gate
 
 PROVENANCE = "online"
 OUTCOMES = ("accepted", "rejected", "truncated", "error")
@@ -64,7 +63,7 @@ def validate_text(text: str, scene: str, schedule: str) -> dict:
     return verdict
 
 
-@lru_cache(maxsize=None)
+@cache
 def scripted_reference(scene: str, schedule: str) -> str:
     """Canonical JSON of the normalized scripted reference plan (through the same validator)."""
     from guidefetch import _core

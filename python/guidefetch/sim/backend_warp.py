@@ -64,11 +64,11 @@ if TYPE_CHECKING:      # warp is imported in the constructor (module docstring)
 
 def _import_warp(device: str | None):
     try:
-        import warp as wp
         import mujoco_warp as mjw
+        import warp as wp
     except ImportError as e:
         raise BackendUnavailable(f"backend warp: needs warp-lang and mujoco-warp importable; found: {e}") from None
-    setattr(wp.config, "quiet", True)          # not in warp's config stubs
+    setattr(wp.config, "quiet", True)  # noqa: B010  (not in warp's config stubs)
     wp.init()
     dev = device or os.environ.get("GUIDEFETCH_WARP_DEVICE") or "cuda:0"
     if dev.startswith("cuda") and wp.get_cuda_device_count() == 0:
@@ -212,9 +212,10 @@ class WarpBackend:
         self.arm_act = A(ix.arm_act.astype(np.int32), i32)
         sep_g = WM.separation_geoms(self.mjm)
         self.ids = self._model_ids(sep_g)
-        self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d, device=dev)
+        self.sep_half = wp.array(np.ascontiguousarray(self.model_fields["geom_size"][:, sep_g]), dtype=wp.vec3d,
+                                 device=dev)
         self.par = WK.ControlParams()               # filled by set_executor_config
-        from mujoco_warp._src.types import ContactType    # not exported by mujoco_warp
+        from mujoco_warp._src.types import ContactType  # not exported by mujoco_warp
 
         self._constraint_bit = int(ContactType.CONSTRAINT)
         # controller, sync and snapshot state

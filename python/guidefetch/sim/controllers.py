@@ -22,7 +22,6 @@ import math
 
 import numpy as np
 
-from guidefetch.sim import constants as C
 from guidefetch.vocab import NROUTE, ROUTES, Mode
 
 # Executor mode codes: guidefetch.vocab.Mode, built from guidefetch._core.MODES
@@ -65,7 +64,7 @@ class ControllerConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_json(cls, obj: dict | str) -> "ControllerConfig":
+    def from_json(cls, obj: dict | str) -> ControllerConfig:
         """From a dict or JSON text naming any subset of the fields (e.g. a record's
         ``config.controller``); unknown names and bad values raise ``ConfigError``."""
         from guidefetch.configs import from_json_fields

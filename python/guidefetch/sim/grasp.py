@@ -32,8 +32,7 @@ import numpy as np
 
 from guidefetch.sim import constants as C
 from guidefetch.sim import robots
-from guidefetch.sim.controllers import (APPROACH_SEGMENTS, K_GRASP, K_LIFT, K_PREGRASP, K_STAGE,  # noqa: F401
-                                        K_STOW, NKEY)
+from guidefetch.sim.controllers import APPROACH_SEGMENTS, K_GRASP, K_LIFT, K_PREGRASP, K_STAGE, K_STOW, NKEY  # noqa: F401
 from guidefetch.vocab import Mode
 
 
@@ -209,9 +208,9 @@ def run_grasp_trial(scene: str, schedule: str = "parallel", rec: dict | None = N
     (the grasp keyframe's IK position error), ``ik_max_err_m`` / ``ik_max_err_rad`` (over all
     keyframes), ``aligned_base_pose``, ``arm_keyframes`` and ``approach_offset_m``: the
     simulated handle's grasp reference minus the grasp point ``fetcher_tcp`` (world frame, m) at
-    the last frame of APPROACH, i.e. the error the gripper meets before it closes. ``rec`` defaults to the unperturbed world
-    (perturbation scale 0). ``frames``, if a list, collects ``(time_s, fetcher mode, qpos)`` every
-    4th tick from STAGE on."""
+    the last frame of APPROACH, i.e. the error the gripper meets before it closes. ``rec``
+    defaults to the unperturbed world (perturbation scale 0). ``frames``, if a list, collects
+    ``(time_s, fetcher mode, qpos)`` every 4th tick from STAGE on."""
     from guidefetch.sim.perturb import perturbation
     from guidefetch.sim.runner import Episode, build_batch, scripted_plans
 

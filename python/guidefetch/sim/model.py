@@ -11,7 +11,8 @@ grasp_ref_pos (3), stator_contact (1), jaw_contact (1), separation (1),
 guider_root_pos (3), fetcher_root_pos (3). ``stator_contact`` / ``jaw_contact`` are MuJoCo's contact sensor with
 ``data="found"``: the NUMBER of contacts between a gripper side (the stator body, the mover body)
 and the cup (> 0 means touching). ``separation`` is the
-signed distance between ``object_base`` (through its mesh twin ``object_base_probe``) and ``pickup_support`` (cut off at ``SEPARATION_CUTOFF_M``).
+signed distance between ``object_base`` (through its mesh twin ``object_base_probe``) and
+``pickup_support`` (cut off at ``SEPARATION_CUTOFF_M``).
 
 Shared by both backends (``backend_cpu``, ``backend_warp``):
 
@@ -62,7 +63,8 @@ def _header(name: str, extent: float) -> str:
   <visual><global offwidth="1920" offheight="1440"/><quality shadowsize="4096"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.25 0.25 0.25" specular="0 0 0"/></visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.96 0.95 0.92" rgb2="0.90 0.89 0.86" width="256" height="256"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.96 0.95 0.92" rgb2="0.90 0.89 0.86"
+             width="256" height="256"/>
     <material name="floor" texture="grid" texrepeat="1 1" texuniform="true"/>
     {object_assets_xml()}
   </asset>"""
@@ -78,7 +80,8 @@ def _scene_worldbody(geom: dict) -> str:
     cx, cy = (bx[0] + bx[1]) / 2, (by[0] + by[1]) / 2
     hx, hy = (bx[1] - bx[0]) / 2 + 1, (by[1] - by[0]) / 2 + 1
     fr = _f(*C.OBJECT_FRICTION)
-    parts = [f'<light pos="{_f(cx, cy, 8)}" dir="0 0 -1" directional="true" diffuse="0.35 0.35 0.35" specular="0 0 0"/>',
+    parts = [f'<light pos="{_f(cx, cy, 8)}" dir="0 0 -1" directional="true" diffuse="0.35 0.35 0.35" '
+             'specular="0 0 0"/>',
              f'<geom name="floor" type="plane" pos="{_f(cx, cy, 0)}" size="{_f(hx, hy, 0.1)}" material="floor" '
              f'contype="{C.BIT_STATIC}" conaffinity="0" condim="3"/>']
     # background scene physics is off (paper 5.1): walls/furniture/seat are visual only
@@ -135,7 +138,7 @@ def mission_xml(scene: str, schedule: str = "parallel") -> str:
 </mujoco>"""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled(scene: str, schedule: str) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(mission_xml(scene, schedule))
 
@@ -158,7 +161,8 @@ def standing_xml(robot: str) -> str:
   </default>
   <worldbody>
     <light pos="0 0 4" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="5 5 0.1" material="floor" contype="{C.BIT_STATIC}" conaffinity="0" friction="1 0.02 0.001"/>
+    <geom name="floor" type="plane" size="5 5 0.1" material="floor" contype="{C.BIT_STATIC}" conaffinity="0"
+          friction="1 0.02 0.001"/>
     {frag["body"]}
   </worldbody>
   <actuator>{frag["actuator"]}

@@ -65,12 +65,18 @@ def object_xml(pos=(0.0, 0.0, 0.0), yaw: float = 0.0) -> str:
     return f"""
     <body name="handled_cup" pos="{pos[0]:.6g} {pos[1]:.6g} {pos[2]:.6g}" quat="{qw:.8g} 0 0 {qz:.8g}">
       <freejoint name="handled_cup_joint"/>
-      <inertial pos="{COM_LOCAL_M[0]:g} {COM_LOCAL_M[1]:g} {COM_LOCAL_M[2]:.5g}" mass="{NOMINAL_MASS_KG:.6g}" diaginertia="{ixx:.6g} {iyy:.6g} {izz:.6g}"/>
-      <geom name="object_base" type="box" size="{hx:g} {hy:g} {hz:g}" pos="0 0 {hz:g}" contype="{C.BIT_OBJECT}" conaffinity="{C.BIT_STATIC}" condim="{C.OBJECT_CONDIM}" friction="{fr}" rgba="0.9 0.9 0.9 1"/>
-      <geom name="object_base_probe" type="mesh" mesh="object_base_probe_mesh" pos="0 0 {hz:g}" contype="0" conaffinity="0" group="5" rgba="0 0 0 0"/>
+      <inertial pos="{COM_LOCAL_M[0]:g} {COM_LOCAL_M[1]:g} {COM_LOCAL_M[2]:.5g}" mass="{NOMINAL_MASS_KG:.6g}"
+                diaginertia="{ixx:.6g} {iyy:.6g} {izz:.6g}"/>
+      <geom name="object_base" type="box" size="{hx:g} {hy:g} {hz:g}" pos="0 0 {hz:g}" contype="{C.BIT_OBJECT}"
+            conaffinity="{C.BIT_STATIC}" condim="{C.OBJECT_CONDIM}" friction="{fr}" rgba="0.9 0.9 0.9 1"/>
+      <geom name="object_base_probe" type="mesh" mesh="object_base_probe_mesh" pos="0 0 {hz:g}" contype="0"
+            conaffinity="0" group="5" rgba="0 0 0 0"/>
       <geom name="object_body" type="cylinder" size="{r} {h / 2}" pos="0 0 {h / 2}" {grasp} rgba="0.95 0.95 0.92 1"/>
-      <geom name="object_handle_bar" type="box" size="{bx} {by} {bz}" pos="{gx:.6g} 0 {gz}" {grasp} rgba="0.8 0.2 0.2 1"/>
-      <geom name="object_handle_top" type="box" size="{stub_len:.6g} {by} 0.003" pos="{stub_cx:.6g} 0 {gz + bz - 0.003:.6g}" {grasp} rgba="0.8 0.2 0.2 1"/>
-      <geom name="object_handle_bottom" type="box" size="{stub_len:.6g} {by} 0.003" pos="{stub_cx:.6g} 0 {gz - bz + 0.003:.6g}" {grasp} rgba="0.8 0.2 0.2 1"/>
+      <geom name="object_handle_bar" type="box" size="{bx} {by} {bz}" pos="{gx:.6g} 0 {gz}" {grasp}
+            rgba="0.8 0.2 0.2 1"/>
+      <geom name="object_handle_top" type="box" size="{stub_len:.6g} {by} 0.003"
+            pos="{stub_cx:.6g} 0 {gz + bz - 0.003:.6g}" {grasp} rgba="0.8 0.2 0.2 1"/>
+      <geom name="object_handle_bottom" type="box" size="{stub_len:.6g} {by} 0.003"
+            pos="{stub_cx:.6g} 0 {gz - bz + 0.003:.6g}" {grasp} rgba="0.8 0.2 0.2 1"/>
       <site name="object_grasp_ref" pos="{gx:.6g} 0 {gz}" quat="0 0 0 1" size="0.004" rgba="0 0.4 1 1"/>
     </body>"""

@@ -68,7 +68,8 @@ def scale_problem(scale) -> str | None:
     b = bounds(x)
     if b["object_mass_kg"][0] <= 0 or b["friction"][0] <= 0:
         return (f"perturbation_scale: {x:g} makes the mass range {b['object_mass_kg']} kg or the friction range "
-                f"{b['friction']} reach zero; expected a scale below {1.0 / (0.5 * (C.PERTURB_FRICTION_RANGE[1] - C.PERTURB_FRICTION_RANGE[0])):g}")
+                f"{b['friction']} reach zero; expected a scale below "
+                f"{1.0 / (0.5 * (C.PERTURB_FRICTION_RANGE[1] - C.PERTURB_FRICTION_RANGE[0])):g}")
     return None
 
 

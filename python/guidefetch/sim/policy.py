@@ -133,13 +133,14 @@ class PolicyGait:
         self.policy = ExportedPolicy(path)
         m = self.policy.meta
         if m.get("policy_role") != "gait":
-            raise ValueError(f"{path}: expected a gait policy, found role {m.get('policy_role')!r} (task {self.policy.task})")
+            raise ValueError(f"{path}: expected a gait policy, found role {m.get('policy_role')!r} "
+                             f"(task {self.policy.task})")
         self.stand = np.asarray(m["stand_q_rad"], dtype=np.float64)
         if stand_q is not None:
             sq = np.asarray(stand_q, dtype=np.float64).reshape(-1)
             if sq.shape != (12,) or np.max(np.abs(sq - self.stand)) > 1e-6:
-                raise ValueError(f"{path}: stand_q expected {self.stand.tolist()} (order FL,FR,RL,RR x hip,thigh,calf), "
-                                 f"found {sq.tolist()}")
+                raise ValueError(f"{path}: stand_q expected {self.stand.tolist()} "
+                                 f"(order FL,FR,RL,RR x hip,thigh,calf), found {sq.tolist()}")
         self.action_scale = float(m["action_scale_rad"])
         self.control_dt_s = float(m["control_dt_s"])
         self.nworld = int(nworld)

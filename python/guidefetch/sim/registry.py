@@ -29,7 +29,7 @@ def _registered() -> tuple[str, ...]:
         return ()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load_cached(scene: str) -> str:
     if scene not in SCENES:          # registered at run time (immutable once registered)
         from guidefetch import _core

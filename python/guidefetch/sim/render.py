@@ -96,7 +96,7 @@ def render_top_down(scene: str, width_px: int = 1600) -> np.ndarray:
                 _add_sphere(scn, [*p, ROUTE_Z_M + 0.02], 0.07, rgba)
         stop = geom["pickup"]["fetcher_stop"]
         _add_sphere(scn, [stop["x"], stop["y"], ROUTE_Z_M + 0.1], 0.14, (1.0, 0.6, 0.0, 1.0))
-        for robot, p in geom["final"]["stops"].items():
+        for p in geom["final"]["stops"].values():
             _add_sphere(scn, [p["x"], p["y"], ROUTE_Z_M + 0.1], 0.12, (0.0, 0.7, 0.2, 1.0))
         return r.render().copy()
 
@@ -215,7 +215,8 @@ def replay(rec: dict):
     from guidefetch.sim.stepping import Stepper
 
     cfg = rec["config"]
-    ctrl = ControllerConfig(**{k: v for k, v in cfg["controller"].items() if k in ControllerConfig.__dataclass_fields__})
+    ctrl = ControllerConfig(**{k: v for k, v in cfg["controller"].items()
+                               if k in ControllerConfig.__dataclass_fields__})
     e = Episode(rec["scene"], rec["seed"], rec["provenance"], rec["schedule"])
     plan = SimpleNamespace(compiled=_core.compile_plan(json.dumps(rec["plan"]["normalized"]), rec["schedule"]))
     be, ex = build_batch([e], {e.key: plan}, [rec["perturbation"]], ctrl, cfg["gates"], "cpu", {"nthread": 1})

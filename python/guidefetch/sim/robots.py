@@ -47,14 +47,18 @@ def _legs(p: str, hip, thigh_y, L1, L2, foot_r, masses, radii, collide: bool) ->
         out.append(f"""
       <body name="{p}_{leg}_hip" pos="{_f(sx * hip[0], sy * hip[1], hip[2])}">
         <joint name="{p}_{leg}_hip_joint" class="{p}_hip"/>
-        <geom name="{p}_{leg}_hip_geom" type="cylinder" size="{_f(hr, hr * 0.8)}" quat="0.7071068 0.7071068 0 0" mass="{masses['hip']}" rgba="{_LEG_RGBA}" {_coll(False)}/>
+        <geom name="{p}_{leg}_hip_geom" type="cylinder" size="{_f(hr, hr * 0.8)}" quat="0.7071068 0.7071068 0 0"
+              mass="{masses['hip']}" rgba="{_LEG_RGBA}" {_coll(False)}/>
         <body name="{p}_{leg}_thigh" pos="{_f(0, sy * thigh_y, 0)}">
           <joint name="{p}_{leg}_thigh_joint" class="{p}_thigh"/>
-          <geom name="{p}_{leg}_thigh_geom" type="capsule" fromto="0 0 0 0 0 {-L1:.6g}" size="{tr}" mass="{masses['thigh']}" rgba="0.35 0.35 0.4 1" {_coll(collide)}/>
+          <geom name="{p}_{leg}_thigh_geom" type="capsule" fromto="0 0 0 0 0 {-L1:.6g}" size="{tr}"
+                mass="{masses['thigh']}" rgba="0.35 0.35 0.4 1" {_coll(collide)}/>
           <body name="{p}_{leg}_calf" pos="0 0 {-L1:.6g}">
             <joint name="{p}_{leg}_calf_joint" class="{p}_calf"/>
-            <geom name="{p}_{leg}_calf_geom" type="capsule" fromto="0 0 0 0 0 {-L2 + foot_r:.6g}" size="{cr}" mass="{masses['calf']}" rgba="{_LEG_RGBA}" {_coll(False)}/>
-            <geom name="{p}_{leg}_foot" type="sphere" pos="0 0 {-L2:.6g}" size="{foot_r}" mass="{masses['foot']}" rgba="0.1 0.1 0.1 1" friction="1.0 0.02 0.001" {_coll(collide)}/>
+            <geom name="{p}_{leg}_calf_geom" type="capsule" fromto="0 0 0 0 0 {-L2 + foot_r:.6g}" size="{cr}"
+                  mass="{masses['calf']}" rgba="{_LEG_RGBA}" {_coll(False)}/>
+            <geom name="{p}_{leg}_foot" type="sphere" pos="0 0 {-L2:.6g}" size="{foot_r}" mass="{masses['foot']}"
+                  rgba="0.1 0.1 0.1 1" friction="1.0 0.02 0.001" {_coll(collide)}/>
           </body>
         </body>
       </body>""")
@@ -63,12 +67,16 @@ def _legs(p: str, hip, thigh_y, L1, L2, foot_r, masses, radii, collide: bool) ->
 
 def _leg_defaults(p: str, kp: float, kv: float, torque: dict, armature: float) -> str:
     return f"""
-    <default class="{p}_hip"><joint axis="1 0 0" range="-1.05 1.05" armature="{armature}" damping="0.1" frictionloss="0.1"/>
+    <default class="{p}_hip"><joint axis="1 0 0" range="-1.05 1.05" armature="{armature}" damping="0.1"
+                                    frictionloss="0.1"/>
       <position kp="{kp}" kv="{kv}" forcerange="{-torque['hip']} {torque['hip']}" ctrlrange="-1.05 1.05"/></default>
-    <default class="{p}_thigh"><joint axis="0 1 0" range="-1.57 3.49" armature="{armature}" damping="0.1" frictionloss="0.1"/>
+    <default class="{p}_thigh"><joint axis="0 1 0" range="-1.57 3.49" armature="{armature}" damping="0.1"
+                                      frictionloss="0.1"/>
       <position kp="{kp}" kv="{kv}" forcerange="{-torque['thigh']} {torque['thigh']}" ctrlrange="-1.57 3.49"/></default>
-    <default class="{p}_calf"><joint axis="0 1 0" range="-2.72 -0.84" armature="{armature}" damping="0.1" frictionloss="0.1"/>
-      <position kp="{kp}" kv="{kv}" forcerange="{-torque['calf']} {torque['calf']}" ctrlrange="-2.72 -0.84"/></default>"""
+    <default class="{p}_calf"><joint axis="0 1 0" range="-2.72 -0.84" armature="{armature}" damping="0.1"
+                                     frictionloss="0.1"/>
+      <position kp="{kp}" kv="{kv}" forcerange="{-torque['calf']} {torque['calf']}" ctrlrange="-2.72 -0.84"/>
+    </default>"""
 
 
 def _root_open(p: str, root: str, pos, height: float) -> str:
@@ -92,8 +100,10 @@ def guider_xml(root: str = "mocap", pose=(0.0, 0.0, 0.0)) -> dict[str, str]:
                              C.GUIDER_TORQUE_LIMIT_NM, C.GUIDER_ARMATURE_KGM2)
     body = f"""
     {_root_open(p, root, (pose[0], pose[1], yaw_quat(pose[2])), stand_height_m(p))}
-      <geom name="{p}_trunk" type="box" size="{_f(hx, hy, hz)}" mass="{C.GUIDER_TRUNK_MASS_KG}" rgba="0.85 0.85 0.9 1" {_coll(collide)}/>
-      <geom name="{p}_head" type="box" size="0.03 0.04 0.035" pos="{_f(hx + 0.02, 0, 0.01)}" mass="0.001" rgba="0.2 0.2 0.2 1" {_coll(False)}/>
+      <geom name="{p}_trunk" type="box" size="{_f(hx, hy, hz)}" mass="{C.GUIDER_TRUNK_MASS_KG}" rgba="0.85 0.85 0.9 1"
+            {_coll(collide)}/>
+      <geom name="{p}_head" type="box" size="0.03 0.04 0.035" pos="{_f(hx + 0.02, 0, 0.01)}" mass="0.001"
+            rgba="0.2 0.2 0.2 1" {_coll(False)}/>
       <site name="{p}_lidar" pos="{_f(hx + 0.04, 0, 0.03)}" size="0.01" rgba="1 0.2 0.2 1"/>
       <site name="{p}_imu" pos="0 0 0" size="0.005"/>
       {_legs(p, C.GUIDER_HIP_OFFSET_M, C.GUIDER_THIGH_OFFSET_Y_M, C.GUIDER_THIGH_LENGTH_M,
@@ -190,7 +200,8 @@ def arm_xml(p: str) -> str:
     shapes: dict[str, list[tuple[tuple[float, float, float], tuple[float, float, float], float]]] = {
         "link01": [((0, 0, 0), (0, 0, 0.045), 0.0325)],
         "link02": [((0, -0.051, 0), (0, 0.051, 0), 0.0325), ((-0.045, 0, 0), (-0.28, 0, 0), 0.0225)],
-        "link03": [((0.07, 0, 0.055), (0.186, 0, 0.055), 0.02), ((0.2205, -0.0295, 0.055), (0.2205, 0.0295, 0.055), 0.0325)],
+        "link03": [((0.07, 0, 0.055), (0.186, 0, 0.055), 0.02),
+                   ((0.2205, -0.0295, 0.055), (0.2205, 0.0295, 0.055), 0.0325)],
         "link04": [((0.072, 0, -0.0335), (0.072, 0, 0.0335), 0.0325)],
         "link05": [((0, 0, -0.02), (0, 0, 0.02), 0.025)],
         "link06": [((0, 0, 0), (0.051, 0, 0), 0.0325)],
@@ -205,11 +216,14 @@ def arm_xml(p: str) -> str:
     stator = "".join(_box(f"{p}_stator_{k}", v, g_coll, "0.3 0.3 0.33 1") for k, v in C.GRIPPER_STATOR_BOXES_M.items())
     mover = "".join(_box(f"{p}_mover_{k}", v, g_coll, "0.1 0.6 0.65 1") for k, v in C.GRIPPER_MOVER_BOXES_M.items())
     gripper = f"""
-<body name="{p}_gripper_stator" pos="{C.GRIPPER_STATOR_POS_M} 0 0" gravcomp="{C.ARM_GRAVCOMP:g}">{_inertial("gripper_stator")}{stator}
+<body name="{p}_gripper_stator" pos="{C.GRIPPER_STATOR_POS_M} 0 0" gravcomp="{C.ARM_GRAVCOMP:g}">
+{_inertial("gripper_stator")}{stator}
 <site name="{p}_ee" pos="{_f(sx, sy, sz)}" size="0.006" rgba="0 1 0 1"/>
 <site name="{p}_tcp" pos="{_f(tx, ty, tz)}" quat="0.7071068 -0.7071068 0 0" size="0.004" rgba="1 0 1 1"/>
-<body name="{p}_gripper_mover" pos="{C.GRIPPER_HINGE_POS_M} 0 0" gravcomp="{C.ARM_GRAVCOMP:g}">{_inertial("gripper_mover")}
-<joint name="{p}_jointGripper" axis="0 1 0" range="{_fx(*C.GRIPPER_RANGE_RAD)}" damping="{C.GRIPPER_DAMPING_NMS_PER_RAD}" frictionloss="{C.GRIPPER_FRICTIONLOSS_NM}"/>{mover}
+<body name="{p}_gripper_mover" pos="{C.GRIPPER_HINGE_POS_M} 0 0" gravcomp="{C.ARM_GRAVCOMP:g}">
+{_inertial("gripper_mover")}
+<joint name="{p}_jointGripper" axis="0 1 0" range="{_fx(*C.GRIPPER_RANGE_RAD)}"
+       damping="{C.GRIPPER_DAMPING_NMS_PER_RAD}" frictionloss="{C.GRIPPER_FRICTIONLOSS_NM}"/>{mover}
 </body></body>"""
     inner = gripper
     for i in range(5, -1, -1):
@@ -234,7 +248,8 @@ def fetcher_xml(root: str = "mocap", pose=(0.0, 0.0, 0.0)) -> dict[str, str]:
                              C.FETCHER_TORQUE_LIMIT_NM, C.FETCHER_ARMATURE_KGM2)
     body = f"""
     {_root_open(p, root, (pose[0], pose[1], yaw_quat(pose[2])), stand_height_m(p))}
-      <geom name="{p}_trunk" type="box" size="{_f(hx, hy, hz)}" mass="{C.FETCHER_TRUNK_MASS_KG}" rgba="0.95 0.8 0.2 1" {_coll(collide)}/>
+      <geom name="{p}_trunk" type="box" size="{_f(hx, hy, hz)}" mass="{C.FETCHER_TRUNK_MASS_KG}" rgba="0.95 0.8 0.2 1"
+            {_coll(collide)}/>
       <site name="{p}_imu" pos="0 0 0" size="0.005"/>
       {_legs(p, C.FETCHER_HIP_OFFSET_M, C.FETCHER_THIGH_OFFSET_Y_M, C.FETCHER_THIGH_LENGTH_M,
              C.FETCHER_CALF_LENGTH_M, C.FETCHER_FOOT_RADIUS_M, C.FETCHER_LINK_MASS_KG, (0.07, 0.04, 0.022), collide)}
@@ -245,7 +260,8 @@ def fetcher_xml(root: str = "mocap", pose=(0.0, 0.0, 0.0)) -> dict[str, str]:
     for i, n in enumerate(C.ARM_JOINT_NAMES):
         lim = C.ARM_TORQUE_LIMIT_NM[i]
         act += (f'\n    <position name="{p}_{n}" joint="{p}_{n}" kp="{C.ARM_KP_NM_PER_RAD[i]}" '
-                f'kv="{C.ARM_KV_NMS_PER_RAD[i]}" forcerange="{-lim} {lim}" ctrlrange="{_fx(*C.ARM_JOINT_RANGE_RAD[i])}"/>')
+                f'kv="{C.ARM_KV_NMS_PER_RAD[i]}" forcerange="{-lim} {lim}" '
+                f'ctrlrange="{_fx(*C.ARM_JOINT_RANGE_RAD[i])}"/>')
     lim = grip_torque_nm()
     act += (f'\n    <position name="{p}_gripper" joint="{p}_jointGripper" kp="{C.GRIPPER_KP_NM_PER_RAD}" '
             f'kv="{C.GRIPPER_KV_NMS_PER_RAD}" forcerange="{-lim} {lim}" ctrlrange="{_fx(*C.GRIPPER_RANGE_RAD)}"/>')
@@ -254,8 +270,8 @@ def fetcher_xml(root: str = "mocap", pose=(0.0, 0.0, 0.0)) -> dict[str, str]:
 
 def stand_ctrl(model, robot: str):
     """Actuator targets (numpy, model.nu) holding ``robot``'s legs in the standing pose; others 0."""
-    import numpy as np
     import mujoco
+    import numpy as np
     q = C.GUIDER_STAND_Q_RAD if robot == "guider" else C.FETCHER_STAND_Q_RAD
     ctrl = np.zeros(model.nu)
     for leg, _, _ in LEGS:

@@ -106,7 +106,9 @@ def episode_record(e: Episode, plan: PlanOutcome, result: dict | None, perturbat
         "timings": {"wall_s": wall_s, "plan_s": plan.plan_s}, "code_version": version,
     }
     if result is None:   # plan-invalid: never simulated, still a failure in every denominator
-        rec |= {"actions": [], "terminal": {k: False for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},
+        rec |= {"actions": [],
+                "terminal": {k: False
+                             for k in ("b_visit", "b_pickup", "b_grasp", "b_lift", "b_retain", "b_delivery")},
                 "success": False, "first_failed_gate": "plan.invalid", "failed_checks": ["plan.invalid"],
                 "makespan_s": None, "sim_time_s": 0.0, "lift": None,
                 "paths_m": {"guider": None, "fetcher": 0.0, "total": 0.0},

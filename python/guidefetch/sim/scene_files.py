@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 from guidefetch.errors import SceneError
 from guidefetch.sim import constants as C
@@ -61,7 +62,7 @@ LAYOUT_KEYS = ("schema_version", "bounds", "walls", "furniture", "support", "sea
 class _Problems:
     """Violations collected while reading; each names its field."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.items: list[dict] = []
 
     def add(self, rule: str, field: str, message: str) -> None:
@@ -112,6 +113,11 @@ def _vec(p: _Problems, v, path: str, n: int, positive: bool = False) -> list | N
         return None
     out = [_num(p, x, f"{path}[{i}]", positive) for i, x in enumerate(v)]
     return None if any(x is None for x in out) else v
+
+
+def _list_or_empty(v) -> list:
+    """``v`` if it is a list, else ``[]`` (a wrong type is reported where the field is checked)."""
+    return v if isinstance(v, list) else []
 
 
 def _str(p: _Problems, v, path: str) -> str | None:
@@ -197,7 +203,7 @@ def _check_registry_structure(p: _Problems, reg: dict) -> None:
     for k in ("robots", "stations", "objects"):
         if k in reg and (not isinstance(reg[k], list) or not reg[k]):
             p.add("scene.field", f"registry.{k}", f"expected a non-empty list, found {_desc(reg[k])}")
-    for i, r in enumerate(reg.get("robots") if isinstance(reg.get("robots"), list) else []):
+    for i, r in enumerate(_list_or_empty(reg.get("robots"))):
         path = f"registry.robots[{i}]"
         o = _obj(p, r, path, None, ("id", "class", "capabilities", "aliases", "start"), extra_ok=True)
         if o is None:
@@ -210,7 +216,7 @@ def _check_registry_structure(p: _Problems, reg: dict) -> None:
                 _strs(p, o[k], f"{path}.{k}")
         if "start" in o:
             _pose(p, o["start"], f"{path}.start")
-    for i, s in enumerate(reg.get("stations") if isinstance(reg.get("stations"), list) else []):
+    for i, s in enumerate(_list_or_empty(reg.get("stations"))):
         path = f"registry.stations[{i}]"
         o = _obj(p, s, path, None, ("id", "kind", "aliases", "stops"), extra_ok=True)
         if o is None:
@@ -224,7 +230,7 @@ def _check_registry_structure(p: _Problems, reg: dict) -> None:
         if "stops" in o and _obj(p, o["stops"], f"{path}.stops") is not None:
             for rid, pose in o["stops"].items():
                 _pose(p, pose, _key(f"{path}.stops", rid))
-    objs = reg.get("objects") if isinstance(reg.get("objects"), list) else []
+    objs = _list_or_empty(reg.get("objects"))
     if len(objs) > 1:
         p.add("scene.field", "registry.objects", f"expected exactly one task object, found {len(objs)}")
     for i, ob in enumerate(objs):
@@ -251,10 +257,12 @@ def _check_registry_structure(p: _Problems, reg: dict) -> None:
             for j, w in enumerate(o["via"]):
                 _vec(p, w, f"{path}.via[{j}]", 2)
     if "paper_totals_m" in reg:
-        t = _obj(p, reg["paper_totals_m"], "registry.paper_totals_m", tuple(C.SCHEDULE_ROUTES), tuple(C.SCHEDULE_ROUTES))
-        for k in C.SCHEDULE_ROUTES if t is not None else ():
-            if k in t:
-                _num(p, t[k], f"registry.paper_totals_m.{k}", positive=True)
+        t = _obj(p, reg["paper_totals_m"], "registry.paper_totals_m", tuple(C.SCHEDULE_ROUTES),
+                 tuple(C.SCHEDULE_ROUTES))
+        if t is not None:
+            for k in C.SCHEDULE_ROUTES:
+                if k in t:
+                    _num(p, t[k], f"registry.paper_totals_m.{k}", positive=True)
 
 
 def _check_box(p: _Problems, b, path: str, named: bool, extra: tuple[str, ...] = ()) -> dict | None:
@@ -292,7 +300,7 @@ def _check_layout_structure(p: _Problems, lay: dict) -> None:
     for k in ("walls", "furniture"):
         if k in lay and not isinstance(lay[k], list):
             p.add("scene.field", f"layout.{k}", f"expected a list, found {_desc(lay[k])}")
-    for i, w in enumerate(lay.get("walls") if isinstance(lay.get("walls"), list) else []):
+    for i, w in enumerate(_list_or_empty(lay.get("walls"))):
         path = f"layout.walls[{i}]"
         o = _obj(p, w, path, ("name", "from", "to", "thickness_m", "height_m", "color"), ("name", "from", "to"))
         if o is None:
@@ -309,7 +317,7 @@ def _check_layout_structure(p: _Problems, lay: dict) -> None:
                 _num(p, o[k], f"{path}.{k}", positive=True)
         if "color" in o:
             _color(p, o["color"], f"{path}.color")
-    for i, f in enumerate(lay.get("furniture") if isinstance(lay.get("furniture"), list) else []):
+    for i, f in enumerate(_list_or_empty(lay.get("furniture"))):
         _check_box(p, f, f"layout.furniture[{i}]", named=True)
     if "support" in lay:
         o = _check_box(p, lay["support"], "layout.support", named=False, extra=("station",))
@@ -365,7 +373,8 @@ def _check_ids(p: _Problems, reg: dict, lay: dict) -> None:
     kinds = [s.get("kind") for s in reg["stations"]]
     for kind in STATION_STOPS:
         if kinds.count(kind) != 1:
-            p.add("scene.field", "registry.stations", f"expected exactly one {kind!r} station, found {kinds.count(kind)}")
+            p.add("scene.field", "registry.stations",
+                  f"expected exactly one {kind!r} station, found {kinds.count(kind)}")
     # one namespace per kind of name, as the core resolves them (normalized)
     spaces = {"robot": [(f"registry.robots[{i}]", r) for i, r in enumerate(reg["robots"])],
               "target": [(f"registry.stations[{i}]", s) for i, s in enumerate(reg["stations"])]
@@ -395,7 +404,8 @@ def _check_ids(p: _Problems, reg: dict, lay: dict) -> None:
                       f"(stops expected: {', '.join(want)})")
         for rid in want:
             if rid not in s["stops"]:
-                p.add("scene.field", _key(path, rid), f"missing (required): the {rid}'s stop at the {s['kind']} station")
+                p.add("scene.field", _key(path, rid),
+                      f"missing (required): the {rid}'s stop at the {s['kind']} station")
     for name in reg["routes"]:
         if name not in C.ROUTE_NAMES:
             p.add("scene.unknown_id", _key("registry.routes", name),
@@ -493,7 +503,7 @@ def _geometry(reg: dict, lay: dict) -> dict:
     stations = {s["kind"]: s for s in reg["stations"]}
     op = reg["objects"][0]["pose"]
     fs = stations["pickup"]["stops"]["fetcher"]
-    routes = {}
+    routes: dict[str, dict[str, Any]] = {}
     for name in C.ROUTE_NAMES:
         a, b = route_endpoints(reg, name)
         wp = [_xy(a)] + [[float(x), float(y)] for x, y in reg["routes"][name]["via"]] + [_xy(b)]
@@ -504,14 +514,16 @@ def _geometry(reg: dict, lay: dict) -> dict:
         "bounds": lay["bounds"],
         "clearance_m": {"guider": C.CLEARANCE_GUIDER_M, "fetcher": C.CLEARANCE_FETCHER_M,
                         "station_standoff": C.STATION_STANDOFF_M},
-        "starts": {r["id"]: {"x": r["start"]["x"], "y": r["start"]["y"], "yaw": r["start"]["yaw"]} for r in reg["robots"]},
+        "starts": {r["id"]: {"x": r["start"]["x"], "y": r["start"]["y"], "yaw": r["start"]["yaw"]}
+                   for r in reg["robots"]},
         "pickup": {"station": stations["pickup"]["id"], "support": _box("pickup_support", "support", lay["support"]),
                    "object_pose": {"x": op["x"], "y": op["y"], "z": op["z"], "yaw": op["yaw"]},
                    "fetcher_stop": {"x": fs["x"], "y": fs["y"], "yaw": fs["yaw"]}},
         "final": {"station": stations["final"]["id"], "seat": _seat_boxes(lay["seat"]),
                   "stops": {rid: {"x": v["x"], "y": v["y"], "yaw": v["yaw"]}
                             for rid, v in stations["final"]["stops"].items()}},
-        "obstacles": [_wall(w) for w in lay["walls"]] + [_box(f["name"], "furniture", f) for f in lay.get("furniture", [])],
+        "obstacles": [_wall(w) for w in lay["walls"]]
+                     + [_box(f["name"], "furniture", f) for f in lay.get("furniture", [])],
         "route_order": list(C.ROUTE_NAMES),
         "routes": routes,
         "schedule_routes": {k: list(v) for k, v in C.SCHEDULE_ROUTES.items()},
@@ -550,7 +562,8 @@ def _check_geometry(p: _Problems, reg: dict, lay: dict, geom: dict) -> None:
     points += [("registry.objects[0].pose", reg["objects"][0]["pose"])]
     points += [(f'{_key("registry.routes", n)}.via[{j}]', {"x": w[0], "y": w[1]})
                for n, r in reg["routes"].items() for j, w in enumerate(r["via"])]
-    points += [(f"layout.{k}.center", {"x": lay[k]["center"][0], "y": lay[k]["center"][1]}) for k in ("support", "seat")]
+    points += [(f"layout.{k}.center", {"x": lay[k]["center"][0], "y": lay[k]["center"][1]})
+               for k in ("support", "seat")]
     points += [(f"layout.furniture[{i}].center", {"x": f["center"][0], "y": f["center"][1]})
                for i, f in enumerate(lay.get("furniture", []))]
     for field, pt in points:
@@ -564,7 +577,8 @@ def _check_geometry(p: _Problems, reg: dict, lay: dict, geom: dict) -> None:
     if abs(op["z"] - sup["height_m"]) > SUPPORT_Z_TOL_M:
         p.add("scene.support_holds_cup", "registry.objects[0].pose.z",
               f"the cup's base is at z = {op['z']} m but the support's top (layout.support.height_m) is at "
-              f"{sup['height_m']} m; the registered pose must rest on the support (within {SUPPORT_Z_TOL_M * 1e3:g} mm)")
+              f"{sup['height_m']} m; the registered pose must rest on the support "
+              f"(within {SUPPORT_Z_TOL_M * 1e3:g} mm)")
         holds = False
     (cx, cy), (hx, hy), r = sup["center"], sup["half_size"], C.CUP_RADIUS_M
     out = max(abs(op["x"] - cx) + r - hx, abs(op["y"] - cy) + r - hy)
@@ -701,9 +715,11 @@ def build_scene(registry_path: str | Path, layout_path: str | Path | None = None
     lay = read_json(lpath, "layout")
     problems, geom = check_scene(reg, lay)
     if problems:
-        head = "; ".join(v["message"] for v in problems[:3]) + (f"; ... {len(problems) - 3} more" if len(problems) > 3 else "")
+        head = "; ".join(v["message"] for v in problems[:3]) + (f"; ... {len(problems) - 3} more"
+                                                                if len(problems) > 3 else "")
         raise SceneError(f"scene files {registry_path} + {lpath}: {len(problems)} problem"
                          f"{'s' if len(problems) > 1 else ''}: {head}", problems)
+    assert geom is not None  # no problems: check_scene built the geometry
     return registry_document(reg, geom), registry_path, lpath
 
 

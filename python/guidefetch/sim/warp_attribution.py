@@ -117,7 +117,8 @@ class TickAttribution:
             self._restore(saved)
             f, fw = self._timed(lambda: be._run("tick"))
         self.samples.append({"tick": tick, "active": int(commands["active"].sum()), "harness_s": h, "phys_s": p,
-                             "full_s": f, "phys_after_controls_s": pc, "harness_wall_s": hw, "phys_wall_s": pw, "full_wall_s": fw})
+                             "full_s": f, "phys_after_controls_s": pc, "harness_wall_s": hw, "phys_wall_s": pw,
+                             "full_wall_s": fw})
 
     def tick(self, tick: int, commands: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
         """``be.tick(commands)`` with a sample taken: returns the tick's snapshot and the wall

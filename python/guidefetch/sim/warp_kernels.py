@@ -384,7 +384,8 @@ def control_tick(
         sn = wp.sin(ph)
         ctrl_out[w, leg_act[rb, leg * 3 + 0]] = wp.float32(stand_q[rb, 0])
         ctrl_out[w, leg_act[rb, leg * 3 + 1]] = wp.float32(stand_q[rb, 1] + mv * par.thigh_amp * sn)
-        ctrl_out[w, leg_act[rb, leg * 3 + 2]] = wp.float32(stand_q[rb, 2] - mv * par.calf_amp * wp.max(sn, wp.float64(0.0)))
+        ctrl_out[w, leg_act[rb, leg * 3 + 2]] = wp.float32(stand_q[rb, 2]
+                                                           - mv * par.calf_amp * wp.max(sn, wp.float64(0.0)))
 
     if rb == 0:
         return
@@ -594,10 +595,13 @@ def _apply_roots(
         for rb in range(2):
             b = rb * 7
             mid = ids.root_mocap[rb]
-            mocap_pos_out[w, mid] = wp.vec3(wp.float32(mocap_seq_in[w, k, b + 0]), wp.float32(mocap_seq_in[w, k, b + 1]),
+            mocap_pos_out[w, mid] = wp.vec3(wp.float32(mocap_seq_in[w, k, b + 0]),
+                                            wp.float32(mocap_seq_in[w, k, b + 1]),
                                             wp.float32(mocap_seq_in[w, k, b + 2]))
-            mocap_quat_out[w, mid] = wp.quat(wp.float32(mocap_seq_in[w, k, b + 3]), wp.float32(mocap_seq_in[w, k, b + 4]),
-                                             wp.float32(mocap_seq_in[w, k, b + 5]), wp.float32(mocap_seq_in[w, k, b + 6]))
+            mocap_quat_out[w, mid] = wp.quat(wp.float32(mocap_seq_in[w, k, b + 3]),
+                                             wp.float32(mocap_seq_in[w, k, b + 4]),
+                                             wp.float32(mocap_seq_in[w, k, b + 5]),
+                                             wp.float32(mocap_seq_in[w, k, b + 6]))
     else:
         for j in range(qpos_out.shape[1]):  # type: ignore[attr-defined]  # warp's stubs lack array.shape in kernel code
             qpos_out[w, j] = frozen_qpos_in[w, j]

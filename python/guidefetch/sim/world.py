@@ -13,8 +13,8 @@ import mujoco
 import numpy as np
 
 from guidefetch.sim import constants as C
-from guidefetch.sim.objects import inertia_kgm2
 from guidefetch.sim.model import name_id
+from guidefetch.sim.objects import inertia_kgm2
 from guidefetch.sim.registry import scene_geometry
 from guidefetch.sim.robots import LEGS, stand_height_m, yaw_quat
 

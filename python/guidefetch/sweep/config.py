@@ -200,7 +200,8 @@ def _parse(data: dict, where: str, source: str | None) -> SweepConfig:
         raise ConfigError(f"{where}: unknown keys {extra}; expected some of {sorted(_KEYS)}")
     name = data.get("name")
     if not isinstance(name, str) or not _ID_OK.match(name):
-        raise ConfigError(f"{where}: 'name' must be a non-empty string of letters, digits, '_', '.', '-'; found {name!r}")
+        raise ConfigError(f"{where}: 'name' must be a non-empty string of letters, digits, '_', '.', '-'; "
+                          f"found {name!r}")
     backend = data.get("backend", "cpu")
     if backend not in BACKENDS:
         raise ConfigError(f"{where}: backend: expected one of {', '.join(BACKENDS)}; found {backend!r}")
@@ -278,5 +279,5 @@ def load_config(path: str | Path, **overrides) -> SweepConfig:
 
 
 __all__ = ["BACKENDS", "DESIGNS", "PAPER_VARIANT", "PROVENANCES", "SCENES", "SCHEDULES", "SweepConfig", "Variant",
-           "SCALE_KEY", "check_gates", "default_gates", "load_config", "make_variant", "normalize_overrides", "parse_config",
-           "variant_id"]
+           "SCALE_KEY", "check_gates", "default_gates", "load_config", "make_variant", "normalize_overrides",
+           "parse_config", "variant_id"]

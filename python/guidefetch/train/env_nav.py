@@ -41,7 +41,8 @@ def nav_xml(cfg_env: dict) -> str:
     walls = []
     for i, (x, y, hx, hy) in enumerate([(a + 0.1, 0, 0.1, a + 0.2), (-a - 0.1, 0, 0.1, a + 0.2),
                                         (0, a + 0.1, a + 0.2, 0.1), (0, -a - 0.1, a + 0.2, 0.1)]):
-        walls.append(f'<geom name="wall{i}" type="box" pos="{x} {y} 0.5" size="{hx} {hy} 0.5" contype="0" conaffinity="0"/>')
+        walls.append(f'<geom name="wall{i}" type="box" pos="{x} {y} 0.5" size="{hx} {hy} 0.5" '
+                     'contype="0" conaffinity="0"/>')
     obs = []
     b_lo, b_hi = cfg_env["box_half_m"]
     for i in range(cfg_env["n_boxes"]):

@@ -1,8 +1,9 @@
 """Train several tasks side by side on one GPU (the device run): one process per task, each with
 its own wall-clock budget, staggered starts, stdout to ``OUT/<task>/stdout.log``.
 
-``python -m guidefetch.train.run_all --out DIR --device cuda guider-gait:4096:300 fetcher-gait:4096:300 guider-nav:2048:240``
-(``task:num_envs:time_limit_s``). Prints each task's ``summary.json``; exit 1 if any task failed.
+``python -m guidefetch.train.run_all --out DIR --device cuda JOB ...``, each JOB
+``task:num_envs:time_limit_s``, e.g. ``guider-gait:4096:300 fetcher-gait:4096:300 guider-nav:2048:240``.
+Prints each task's ``summary.json``; exit 1 if any task failed.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ def main(argv=None) -> int:
     ap.add_argument("--stagger-s", type=float, default=5.0)
     args = ap.parse_args(argv)
     procs = []
-    for i, job in enumerate(args.jobs):
+    for job in args.jobs:
         try:
             task, envs, limit = job.split(":")
         except ValueError:
@@ -33,7 +34,7 @@ def main(argv=None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         cmd = [sys.executable, "-m", "guidefetch.commands.train", task, "--envs", envs, "--iterations",
                str(args.iterations), "--device", args.device, "--out", str(out), "--time-limit-s", limit]
-        log = open(out / "stdout.log", "w")
+        log = open(out / "stdout.log", "w")  # noqa: SIM115  (the child's stdout for its whole run)
         procs.append((task, out, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), time.time()))
         time.sleep(args.stagger_s)
     rc = 0

@@ -208,8 +208,9 @@ class Trainer:
              "device": device_name(self.tdev), "physics": self.env.physics.backend, "train_wall_s": self.wall_s,
              "seed": self.seed, "rewards": self.cfg["rewards"]}
         try:
-            import rsl_rl  # noqa: F401
             from importlib.metadata import version
+
+            import rsl_rl  # noqa: F401
 
             m["rsl_rl_lib"] = version("rsl-rl-lib")
         except Exception:  # noqa: BLE001  (provenance only)
@@ -217,7 +218,8 @@ class Trainer:
         if self.task == "guider-nav":
             from guidefetch.train.env_nav import STATE_LAYOUT
 
-            m.update({"policy_role": "navigation", "obs_layout": [["lidar_m", e["lidar_rays"]]] + [list(x) for x in STATE_LAYOUT],
+            m.update({"policy_role": "navigation",
+                      "obs_layout": [["lidar_m", e["lidar_rays"]]] + [list(x) for x in STATE_LAYOUT],
                       "cmd_lo": [e["cmd_vx_mps"][0], e["cmd_vy_mps"][0], e["cmd_yaw_radps"][0]],
                       "cmd_hi": [e["cmd_vx_mps"][1], e["cmd_vy_mps"][1], e["cmd_yaw_radps"][1]],
                       "lidar_range_m": e["lidar_range_m"], "lidar_fov_rad": e["lidar_fov_rad"],
@@ -228,7 +230,8 @@ class Trainer:
             m.update({"policy_role": "gait", "robot": self.cfg["robot"], "obs_layout": [list(x) for x in OBS_LAYOUT],
                       "stand_q_rad": stand_q(self.cfg["robot"]).tolist(), "action_scale_rad": e["action_scale_rad"],
                       "control_dt_s": float(self.env.dt), "joint_order": "FL,FR,RL,RR x hip,thigh,calf",
-                      "cmd_vx_mps": e["cmd_vx_mps"], "cmd_vy_mps": e["cmd_vy_mps"], "cmd_yaw_radps": e["cmd_yaw_radps"]})
+                      "cmd_vx_mps": e["cmd_vx_mps"], "cmd_vy_mps": e["cmd_vy_mps"],
+                      "cmd_yaw_radps": e["cmd_yaw_radps"]})
         return m
 
     def export(self, path: Path, extra_meta: dict | None = None) -> Path:
