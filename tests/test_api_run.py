@@ -139,8 +139,8 @@ def test_default_out_is_a_new_folder_under_runs(tmp_path, monkeypatch):
 def test_experiment_arguments_are_validated_with_clear_errors():
     cases = [
         (dict(scenes="kitchen"),
-         r"scenes: expected registered scene names \(home, supermarket, hospital\), found 'kitchen'"),
-        (dict(scenes=[object()]), "scene objects are not supported yet"),
+         r"scenes: expected registered scene names \(home, supermarket, hospital[,;].*found 'kitchen'"),
+        (dict(scenes=[object()]), r"scenes: expected scene names .* or Scene objects, found object"),
         (dict(seeds=-1), "seeds"),
         (dict(seeds=[0, -2]), "non-negative integers"),
         (dict(seeds=True), "seeds"),

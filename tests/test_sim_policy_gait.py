@@ -9,6 +9,7 @@ from guidefetch.sim import controllers as K
 from guidefetch.sim.backend import WorldSpec
 from guidefetch.sim.backend_cpu import CpuBackend
 from guidefetch.sim.perturb import perturbation
+from guidefetch.vocab import Mode
 
 
 def _leg_targets(gait: str, ticks: int = 25, backend: list | None = None) -> np.ndarray:
@@ -16,7 +17,7 @@ def _leg_targets(gait: str, ticks: int = 25, backend: list | None = None) -> np.
                     controller=K.ControllerConfig(gait=gait), nthread=1)
     be.set_executor_config(json.loads(_core.gate_config_json()))
     be.stabilize()
-    cmd = {"mode": np.array([[K.NAVIGATE, K.MOVE]], dtype=np.int32),
+    cmd = {"mode": np.array([[Mode.NAVIGATE, Mode.MOVE]], dtype=np.int32),
            "route": np.array([[0, 3]], dtype=np.int32), "mode_elapsed_s": np.zeros((1, 2)),
            "active": np.array([True]), "sync_object": np.array([False])}
     out = []

@@ -44,8 +44,8 @@ from guidefetch.planners import (
     Planner,
     PlannerLike,
     ScriptedPlanner,
-    _check_label,
     as_planner,
+    check_label,
 )
 from guidefetch.runs import SCHEDULES, Episode, RecordStore, episode_list
 from guidefetch.sim.controllers import ControllerConfig
@@ -119,7 +119,7 @@ def _plan_sources(provenance: Any, planner: Any) -> tuple[list[str], Planner | N
     else:
         labels = _names(provenance, "provenance")
         for x in labels:
-            _check_label(x, "provenance")
+            check_label(x, "provenance")
     others = [x for x in labels if x != SCRIPTED]
     if len(others) > 1:
         raise ConfigError(f"provenance {labels}: a run holds the scripted plans and at most one other plan source "
@@ -523,7 +523,7 @@ class Run:
         :attr:`records`, e.g. ``("config.gates.tilt_max_deg", "schedule")``."""
         from guidefetch.analysis.config import PROVENANCE_ORDER, SCENE_ORDER, SCHEDULE_ORDER
         from guidefetch.analysis.stats import wilson_interval
-        from guidefetch.analysis.tables import _rank
+        from guidefetch.analysis.tables import rank_expr
 
         df = self.records
         by = list(by)
@@ -541,7 +541,7 @@ class Run:
                            pl.Series("ci_hi", [c[1] for c in ci], pl.Float64))
         order = {"scene": SCENE_ORDER, "schedule": SCHEDULE_ORDER, "provenance": PROVENANCE_ORDER,
                  "planner": PROVENANCE_ORDER}
-        keys = [(_rank(c, order[c]) if c in order and df.schema[c] == pl.Utf8 else pl.col(c)) for c in by]
+        keys = [(rank_expr(c, order[c]) if c in order and df.schema[c] == pl.Utf8 else pl.col(c)) for c in by]
         return (g.sort([*keys, *by]) if by else g).select(*by, "episodes", "success", "success_rate", "ci_lo", "ci_hi",
                                                           "plan_invalid", "makespan_s")
 

@@ -169,7 +169,7 @@ PlannerLike = Planner | Callable[[PlanRequest], str]
 """What ``Experiment(planner=...)`` accepts: a :class:`Planner`, or a function of a request."""
 
 
-def _check_label(label: Any, what: str = "planner label") -> str:
+def check_label(label: Any, what: str = "planner label") -> str:
     if not isinstance(label, str) or not _LABEL_OK.match(label):
         raise ConfigError(f"{what}: expected 1-64 letters, digits, '_', '.', '-' (starting with a letter or "
                           f"digit), found {label!r}")
@@ -202,7 +202,7 @@ class FunctionPlanner(Planner):
         if not callable(fn):
             raise ConfigError(f"planner: expected a callable (PlanRequest) -> str, found {type(fn).__name__}")
         self.fn = fn
-        self.label = _check_label(label)
+        self.label = check_label(label)
         self.metadata = MappingProxyType(_check_metadata(metadata, self.label))
         self.max_attempts = _check_count(max_attempts, f"planner {self.label!r} max_attempts")
         self.concurrency = _check_count(concurrency, f"planner {self.label!r} concurrency")
@@ -296,7 +296,7 @@ def as_planner(obj: Any, label: str | None = None, metadata: Mapping[str, Any] |
 def plan_source(planner: Planner, templates: str = "rotated") -> dict[str, Any]:
     """The run's ``config.llm`` for a custom planner: part of the run's configuration (a resume
     with another planner label, metadata, attempts or wording is refused)."""
-    label = _check_label(planner.label)
+    label = check_label(planner.label)
     return {"api": "planner", "planner": label, "metadata": _check_metadata(planner.metadata, label),
             "max_attempts": _check_count(planner.max_attempts, f"planner {label!r} max_attempts"),
             "templates": templates, "protocol": f"planner:{label}"}
@@ -322,7 +322,7 @@ def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templat
     ``llm`` section)."""
     from guidefetch import _core
     from guidefetch.llm.prompts import build_prompt, reask_message
-    from guidefetch.llm.provenance import _attempt, canonical_json, scripted_reference, validate_text
+    from guidefetch.llm.provenance import attempt_record, canonical_json, scripted_reference, validate_text
     from guidefetch.llm.schema import plan_json_schema
     from guidefetch.llm.templates import PARAPHRASES
     from guidefetch.sim.runner import PlanOutcome
@@ -344,7 +344,7 @@ def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templat
         text, latency = _ask(planner, req)
         last_raw = text
         v = validate_text(text, scene, schedule)
-        attempts.append(_attempt(text, latency, None, None, None, "accepted" if v["accepted"] else "rejected",
+        attempts.append(attempt_record(text, latency, None, None, None, "accepted" if v["accepted"] else "rejected",
                                  v["errors"]))
         if v["accepted"]:
             verdict = v

@@ -103,7 +103,7 @@ def fsuccess(k, n, lo, hi) -> str:
     return f"{k}/{n} ({fpct(rate)}; 95% CI [{100 * lo:.1f}, {100 * hi:.1f}])"
 
 
-def _rank(col: str, order: tuple[str, ...]) -> pl.Expr:
+def rank_expr(col: str, order: tuple[str, ...]) -> pl.Expr:
     """Sort key: known names in the paper's order, unknown ones after, alphabetically."""
     return pl.col(col).replace_strict({v: i for i, v in enumerate(order)}, default=len(order),
                                       return_dtype=pl.Int64)
@@ -218,7 +218,7 @@ def common_success_pairs(df: pl.DataFrame, provenance: str) -> pl.DataFrame:
     par = g.filter(pl.col("schedule") == "parallel").select("scene", "seed", *cols)
     return (seq.join(par, on=["scene", "seed"], how="inner", suffix="_par")
             .rename({c: f"{c}_seq" for c in seq.columns if c not in ("scene", "seed")})
-            .sort(_rank("scene", SCENE_ORDER), "scene", "seed"))
+            .sort(rank_expr("scene", SCENE_ORDER), "scene", "seed"))
 
 
 def _reduction(seq: np.ndarray, par: np.ndarray, seed: int, n_resamples: int, n_draws: int) -> dict:
@@ -289,7 +289,7 @@ def table3(df: pl.DataFrame) -> Table:
     agg = [pl.len().alias("episodes"),
            (pl.col("lift.peak_rise_m").mean() * 1000.0).alias("peak_rise_mm"),
            (pl.col("lift.retained_rise_m").mean() * 1000.0).alias("retained_rise_mm")]
-    per = g.group_by("scene").agg(agg).sort(_rank("scene", SCENE_ORDER), "scene")
+    per = g.group_by("scene").agg(agg).sort(rank_expr("scene", SCENE_ORDER), "scene")
     total = g.select(agg).with_columns(pl.lit(ALL).alias("scene")).select(per.columns)
     frame = pl.concat([per, total]).with_columns(pl.col("episodes").cast(pl.Int64))
     disp = pl.DataFrame([{"Scene": r["scene"], "Successful episodes": str(r["episodes"]),
@@ -318,7 +318,7 @@ def discordance(df: pl.DataFrame) -> Table:
              .with_columns(pl.col(c).cast(pl.Int64)
                            for c in ("matched_seeds", "both", "seq_only", "par_only", "neither"))
              .with_columns((pl.col("seq_only") + pl.col("par_only")).alias("discordant"))
-             .sort(_rank("provenance", PROVENANCE_ORDER), _rank("scene", (*SCENE_ORDER, ALL)), "scene"))
+             .sort(rank_expr("provenance", PROVENANCE_ORDER), rank_expr("scene", (*SCENE_ORDER, ALL)), "scene"))
     disp = frame.select(pl.col("provenance").alias("Provenance"), pl.col("scene").alias("Scene"),
                         *[pl.col(c).cast(pl.Utf8).alias(h) for c, h in
                           (("matched_seeds", "Matched seeds"), ("both", "Both"), ("seq_only", "Seq. only"),
@@ -334,7 +334,7 @@ def failure_cases(df: pl.DataFrame) -> pl.DataFrame:
     Columns: scene, schedule, seed, gate, also_failed (list), provenances_failed (list),
     n_episodes, concordant.
     """
-    ranked = df.with_columns(_rank("provenance", PROVENANCE_ORDER).alias("_r")).sort("_r")
+    ranked = df.with_columns(rank_expr("provenance", PROVENANCE_ORDER).alias("_r")).sort("_r")
     failed = ~pl.col("success")
     cases = ranked.group_by("scene", "schedule", "seed", maintain_order=True).agg(
         pl.len().alias("n_episodes"),
@@ -349,7 +349,7 @@ def failure_cases(df: pl.DataFrame) -> pl.DataFrame:
                           pl.col("checks").list.set_difference(pl.concat_list(pl.col("gate"))).alias("also_failed"))
             .select("scene", "schedule", "seed", "gate", "also_failed", "provenances_failed", "n_episodes",
                     "concordant")
-            .sort(_rank("scene", SCENE_ORDER), "scene", _rank("schedule", SCHEDULE_ORDER), "seed"))
+            .sort(rank_expr("scene", SCENE_ORDER), "scene", rank_expr("schedule", SCHEDULE_ORDER), "seed"))
 
 
 def failure_taxonomy(df: pl.DataFrame) -> Table:

@@ -116,7 +116,7 @@ class PlanOutcome:
                 "agreement_with_scripted": self.agreement_with_scripted, "plan_s": self.plan_s, "llm": self.llm}
 
 
-def _attempt(raw, latency_s, prompt_tokens, completion_tokens, finish_reason, outcome, errors) -> dict:
+def attempt_record(raw, latency_s, prompt_tokens, completion_tokens, finish_reason, outcome, errors) -> dict:
     assert outcome in OUTCOMES
     return {"raw_response": raw, "latency_s": float(latency_s), "prompt_tokens": prompt_tokens,
             "completion_tokens": completion_tokens, "finish_reason": finish_reason, "outcome": outcome,
@@ -143,7 +143,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
         try:
             res = client.chat(messages, schema, max_tokens, deadline)
         except LLMRequestError as e:
-            attempts.append(_attempt(None, e.latency_s, None, None, None, "error", e.violations))
+            attempts.append(attempt_record(None, e.latency_s, None, None, None, "error", e.violations))
             last_errors = e.violations
             break
         last_raw = res.text
@@ -155,7 +155,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
             cut = {"rule": "llm.truncated",
                    "message": f"output cut off by {limit} (finish_reason 'length' after "
                               f"{res.completion_tokens} completion tokens, {res.prompt_tokens} prompt tokens)"}
-            attempts.append(_attempt(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
+            attempts.append(attempt_record(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
                                      res.finish_reason, "truncated", res.errors + [cut]))
             last_errors = [cut]
             if by_context or max_tokens >= config.max_tokens_limit:
@@ -164,7 +164,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
             continue
         v = validate_text(res.text, scene, schedule)
         outcome = "accepted" if v["accepted"] else "rejected"
-        attempts.append(_attempt(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
+        attempts.append(attempt_record(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
                                  res.finish_reason, outcome, res.errors + v["errors"]))
         if v["accepted"]:
             verdict = v
