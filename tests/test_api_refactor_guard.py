@@ -18,7 +18,7 @@ import pytest
 
 import guidefetch as gf
 from guidefetch.analysis.render import to_csv, to_markdown
-from guidefetch.sim.runner import _without_legacy_keys
+from guidefetch.sim.runner import without_legacy_keys
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "docs" / "results" / "scripted_cpu"
@@ -81,7 +81,7 @@ def test_records_equal_the_committed_reference_run(runs, reference_records):
     for rec in api.raw_records():
         old = ref[rec["episode_id"]]
         new = deterministic(rec)
-        new["config"] = _without_legacy_keys(old["config"], rec["config"])
+        new["config"] = without_legacy_keys(old["config"], rec["config"])
         assert new == deterministic(old), rec["episode_id"]
 
 

@@ -90,7 +90,8 @@ def test_sim_does_not_import_train():
 
 def test_no_module_imports_another_modules_private_name():
     bad = []
-    for p in _sources() + sorted((REPO / "tools").glob("*.py")) + sorted((REPO / "benchmarks").glob("*.py")):
+    others = [REPO / d for d in ("tools", "benchmarks", "tests", "examples")]
+    for p in _sources() + [f for d in others for f in sorted(d.glob("*.py"))]:
         for mod, names in _imports(p):
             private = [n for n in names if n.startswith("_") and not n.startswith("__") and n != "_core"]
             if private:

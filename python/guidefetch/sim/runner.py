@@ -316,7 +316,7 @@ LEGACY_CONFIG: dict[tuple[str, ...], object] = {
 }
 
 
-def _without_legacy_keys(old_cfg, new_cfg: dict) -> dict:
+def without_legacy_keys(old_cfg, new_cfg: dict) -> dict:
     """``new_cfg`` less the keys an older manifest ``old_cfg`` lacks where their value is the one
     that absence implies (``LEGACY_CONFIG``), so a legacy run resumes under today's defaults."""
     new = json.loads(json.dumps(new_cfg))
@@ -345,7 +345,7 @@ def _check_resume_manifest(out: Path, backend: str, config: dict) -> None:
         return                      # unreadable manifest: the records themselves carry their config
     if not isinstance(old, dict) or "backend" not in old or "config" not in old:
         return                      # not a run manifest of this schema: nothing to compare against
-    new_cfg = _without_legacy_keys(old.get("config"), config)
+    new_cfg = without_legacy_keys(old.get("config"), config)
     diffs = _config_diffs({"backend": old.get("backend"), "config": old.get("config")},
                           json.loads(json.dumps({"backend": backend, "config": new_cfg})))
     if diffs:
