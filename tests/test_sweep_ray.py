@@ -2,8 +2,9 @@
 
 - A local Ray cluster of 2 workers runs a 2-scene x 4-seed sweep (one variant, scripted, both
   schedules = 16 episodes, 4 shards of 4); the worker process of a running shard is SIGKILLed
-  (pid from the shard's ``worker.json``, written by the task itself) once that shard has staged
-  its first record. Ray retries the task; the sweep must still end with every episode exactly once,
+  (pid from the shard's ``worker.json``, written by the task itself) while that shard is
+  mid-batch: some but not all of its episodes staged (up to three sweeps are tried to catch one).
+  Ray retries the task; the sweep must still end with every episode exactly once,
   each record passing ``_core.check_record``, the killed shard finished by another process, and
   the episodes staged before the kill reused, not simulated again.
 - Without ``--ray`` the same command runs locally, and ``--resume`` then has nothing to do.
@@ -53,43 +54,60 @@ def _records(out: Path, vid: str = "paper") -> list[dict]:
     return [json.loads(line) for line in (out / "variants" / vid / "records.jsonl").read_text().splitlines() if line]
 
 
-@pytest.mark.slow
-def test_killed_ray_worker_still_yields_every_episode_once(tmp_path):
-    pytest.importorskip("ray")
-    out = tmp_path / "out"
+SHARD_SIZE = 4
+ATTEMPTS = 3   # sweeps to try before giving up on catching a shard mid-batch
+
+
+def _sweep_and_kill_mid_shard(tmp_path: Path, out: Path):
+    """Run the Ray sweep and SIGKILL the worker of the first shard seen with some but not all of its
+    episodes staged: that process is still inside its batch, so its task cannot have returned.
+    Returns (summary, killed) or (None, None) when every shard went from 0 to all staged between
+    two polls (event stepping finishes a batch's worlds close together)."""
     log = tmp_path / "sweep.log"
     t0 = time.monotonic()
-    p = subprocess.Popen(_sweep(tmp_path, out, "--ray", "--workers", "2", "--shard-size", "4", "--no-analysis"),
+    p = subprocess.Popen(_sweep(tmp_path, out, "--ray", "--workers", "2", "--shard-size", str(SHARD_SIZE),
+                                "--no-analysis"),
                          stdout=subprocess.PIPE, stderr=open(log, "wb"),  # noqa: SIM115  (the child's stderr)
                          start_new_session=True,
                          env=os.environ | {"PYTHONUNBUFFERED": "1", "RAY_USAGE_STATS_ENABLED": "0"})
     killed = None
     try:
-        while killed is None:
-            if p.poll() is not None:
-                pytest.fail(f"sweep ended (rc {p.returncode}) before a worker could be killed:\n"
-                            f"{log.read_text()[-3000:]}")
+        while killed is None and p.poll() is None:
             if time.monotonic() - t0 > RUN_TIMEOUT_S:
                 pytest.fail("no shard staged a record in time")
             for wj in sorted((out / "staging").glob("shard-*/worker.json")):
                 staged = _staged_keys(wj.parent)
-                if staged:
+                if 0 < len(staged) < SHARD_SIZE:
                     info = json.loads(wj.read_text())
                     os.kill(info["pid"], signal.SIGKILL)
                     killed = (wj.parent.name, info["pid"], staged, time.monotonic() - t0)
                     break
-            time.sleep(0.05)
+            time.sleep(0.005)
         stdout, _ = p.communicate(timeout=RUN_TIMEOUT_S)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
-    wall = time.monotonic() - t0
     assert p.returncode == 0, log.read_text()[-3000:]
-    summary = json.loads(stdout)
+    return (json.loads(stdout), killed) if killed else (None, None)
+
+
+@pytest.mark.slow
+def test_killed_ray_worker_still_yields_every_episode_once(tmp_path):
+    pytest.importorskip("ray")
+    t0 = time.monotonic()
+    for attempt in range(ATTEMPTS):
+        out = tmp_path / f"out{attempt}"
+        summary, killed = _sweep_and_kill_mid_shard(tmp_path, out)
+        if killed:
+            break
+    else:
+        pytest.fail(f"in {ATTEMPTS} sweeps no shard was seen with 0 < staged < {SHARD_SIZE} episodes")
+    wall = time.monotonic() - t0
     shard, pid, staged, t_kill = killed
-    print(f"\nsweep: {len(SCENES) * SEEDS * 2} episodes on 2 Ray workers in {wall:.1f} s; killed pid {pid} "
-          f"(shard {shard}, {len(staged)} staged) at {t_kill:.1f} s; shard walls {summary['shard_wall_s']}")
+    print(f"\nsweep: {len(SCENES) * SEEDS * 2} episodes on 2 Ray workers in {wall:.1f} s (attempt {attempt + 1}); "
+          f"killed pid {pid} (shard {shard}, {len(staged)} staged) at {t_kill:.1f} s; shard walls "
+          f"{summary['shard_wall_s']}")
     # every planned episode exactly once
     recs = _records(out)
     keys = [tuple(r[k] for k in KEY) for r in recs]
