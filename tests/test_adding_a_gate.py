@@ -46,7 +46,6 @@ def test_the_example_gate_builds_and_passes_the_core_tests(tmp_path):
     out = subprocess.run(["cargo", "test", "-q", "--offline", "-p", "guidefetch-core"], cwd=work, env=env,
                          capture_output=True, text=True, timeout=1800)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
-    assert "a_dip_inside_the_hold_window_fails_min_rise_only" not in out.stdout or "FAILED" not in out.stdout
     listed = subprocess.run(["cargo", "test", "-q", "--offline", "-p", "guidefetch-core", "--lib", "--",
                              "--list"], cwd=work, env=env, capture_output=True, text=True, timeout=1800)
     assert "gates::tests::a_dip_inside_the_hold_window_fails_min_rise_only" in listed.stdout
