@@ -27,6 +27,7 @@ import hashlib
 import json
 import math
 import sys
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -350,21 +351,13 @@ class Experiment:
 # ------------------------------------------------------------------------------------------- run
 
 def _read_raw(path: Path) -> list[tuple[int, dict]]:
-    """(line number, record) of every complete line, a torn last line skipped as the loader skips it."""
-    text = path.read_text(encoding="utf-8")
-    lines = text.split("\n")
-    terminated = lines[-1] == ""
-    if terminated:
-        lines = lines[:-1]
-    out = []
-    for i, raw in enumerate(lines, start=1):
-        try:
-            out.append((i, json.loads(raw)))
-        except ValueError:
-            if i == len(lines) and not terminated:
-                continue
-            raise RecordError(f"{path}:{i}: expected one JSON record per line, found invalid JSON") from None
-    return out
+    """(line number, record) of every complete line: the loader's reading, whose torn-last-line
+    warning the loader itself has already given."""
+    from guidefetch.analysis.load import TornRecordWarning, read_json_lines
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TornRecordWarning)
+        return read_json_lines(path)
 
 
 def _planner_label(rec: Mapping[str, Any]) -> str:

@@ -261,29 +261,39 @@ def _resolve(path: str | Path) -> tuple[str, Path]:
     return run, p
 
 
-def _read_rows(run: str, path: Path, skipped: list[str]) -> list[dict]:
+def read_json_lines(path: Path, skipped: list[str] | None = None) -> list[tuple[int, Any]]:
+    """(line number, parsed JSON) of every line of a records file. An invalid line is a
+    :class:`RecordError`, except a torn last line (no newline, not valid JSON: an interrupted
+    append), which is skipped with a :class:`TornRecordWarning` and noted in ``skipped``."""
     text = path.read_text(encoding="utf-8")
     lines = text.split("\n")
     # a final "\n" leaves one empty trailing element; without it the last line is unterminated
     terminated = lines[-1] == ""
     if terminated:
         lines = lines[:-1]
-    rows = []
+    out = []
     for i, raw in enumerate(lines, start=1):
         where = f"{path}:{i}"
-        is_last_unterminated = (i == len(lines)) and not terminated
         try:
             if not raw.strip():
                 raise ValueError("empty line")
-            rec = json.loads(raw)
+            out.append((i, json.loads(raw)))
         except ValueError as e:
-            if is_last_unterminated:
+            if i == len(lines) and not terminated:
                 msg = f"{where}: torn last line (no newline, not valid JSON: {e}); skipped"
-                warnings.warn(msg, TornRecordWarning, stacklevel=3)
-                skipped.append(msg)
+                warnings.warn(msg, TornRecordWarning, stacklevel=4)
+                if skipped is not None:
+                    skipped.append(msg)
                 continue
             raise RecordError(f"{where}: expected one JSON record per line, found invalid JSON ({e})",
                               [{"rule": "record.json", "message": f"{where}: {e}"}]) from None
+    return out
+
+
+def _read_rows(run: str, path: Path, skipped: list[str]) -> list[dict]:
+    rows = []
+    for i, rec in read_json_lines(path, skipped):
+        where = f"{path}:{i}"
         if not isinstance(rec, dict):
             raise RecordError(f"{where}: expected a JSON object, found {type(rec).__name__}")
         version = rec.get("schema_version")
