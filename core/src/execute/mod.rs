@@ -34,22 +34,15 @@ pub use results::{
     ActionResult, HoldTrace, LiftMeasurements, PathsM, SegmentsM, Terminal, Transition, WorldResult, TRACE_EVERY_FRAMES,
 };
 
-use serde::Serialize;
 
 use crate::config::GateConfig;
 use crate::error::{Error, Result};
 use crate::gates::{Gate, HoldVerdict, HoldWindow};
 use abi::Target;
 
-/// Runtime state of one action (paper Eq. 2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ActionState {
-    Pending,
-    Running,
-    Succeeded,
-    Failed,
-}
+/// Runtime state of one action (paper Eq. 2): the record's type, so a result's states are the
+/// record's by construction.
+pub use crate::record::ActionState;
 
 /// Per-world commands for the next control tick (flat, row-major; robot index is the minor axis).
 #[derive(Debug, Clone, PartialEq)]
