@@ -142,6 +142,29 @@ pub struct ConfigSection {
     /// the model's own options (`sim`), and in warp records written before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver: Option<Map<String, Value>>,
+    /// Repairs allowed per episode (`--replan K`; 0, the paper's protocol, ends an episode at its
+    /// first failed gate); absent in records written before replanning existed, which ran with 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replan: Option<u32>,
+    /// The seeded observation noise of the object pose a repair request reports (named in
+    /// docs/SIM.md, "Repair feedback"); present where `replan` > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observation: Option<Map<String, Value>>,
+}
+
+/// How the schedule of an episode run with `--schedule auto` was chosen: by its planner, from a
+/// prompt that states the goal and not the schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleChoice {
+    /// What the experiment asked for: always `"auto"`.
+    pub requested: String,
+    /// The schedule of the plan the planner gave (the record's `schedule`).
+    pub chosen: Schedule,
+    /// The scripted reference's choice: the schedule of smaller estimated makespan.
+    pub reference: Schedule,
+    /// Estimated makespan of each schedule from the registered route lengths (s).
+    pub estimated_makespan_s: Map<String, Value>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -284,6 +307,14 @@ pub struct RunRecord {
     /// (absent in records written before it was recorded, and where the fetcher never stopped).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alignment: Option<Map<String, Value>>,
+    /// The schedule choice of an episode run with `--schedule auto` (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule_choice: Option<ScheduleChoice>,
+    /// Each repair of the episode (`config.replan` > 0): its trigger (the feedback event), the
+    /// planner's answer, its validation and compiled actions, and its planning latency, which is
+    /// not mission time. Absent where no gate failed or replanning was off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub repairs: Option<Vec<Map<String, Value>>>,
     pub timings: Timings,
     pub code_version: String,
 }
@@ -360,7 +391,21 @@ impl RunRecord {
             )));
         }
         let source = self.plan_source()?;
-        let want = episode_id_of_source(&self.scene, self.seed, &source, self.schedule);
+        let want = match &self.schedule_choice {
+            None => episode_id_of_source(&self.scene, self.seed, &source, self.schedule),
+            Some(c) => {
+                if c.requested != "auto" {
+                    return Err(rec(format!("schedule_choice.requested: expected \"auto\", found {:?}", c.requested)));
+                }
+                if c.chosen != self.schedule {
+                    return Err(rec(format!(
+                        "schedule_choice.chosen: expected the record's schedule {}, found {}",
+                        self.schedule, c.chosen
+                    )));
+                }
+                format!("{}-s{:02}-{source}-auto", self.scene, self.seed)
+            }
+        };
         if self.episode_id != want {
             let key = if source == "scripted" || source == "online" {
                 "(scene, seed, provenance, schedule)"
