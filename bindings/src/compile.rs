@@ -11,7 +11,16 @@ fn compile_plan(py: Python<'_>, normalized_plan_json: &str, schedule: &str) -> P
     compile::compile_plan_json(normalized_plan_json, schedule).py_err(py)
 }
 
+/// A repair answer checked against the mission state (`guidefetch_core::repair`): `text` the
+/// planner's answer, `current_compiled_json` the world's current compiled plan, `feedback_json` the
+/// executor's feedback event. Returns JSON `{decision, accepted, errors, plan, effective, compiled, notes}`.
+#[pyfunction]
+fn validate_repair(py: Python<'_>, text: &str, current_compiled_json: &str, feedback_json: &str, scene: &str, schedule: &str) -> PyResult<String> {
+    guidefetch_core::repair::validate_repair_json(text, current_compiled_json, feedback_json, scene, schedule).py_err(py)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(compile_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(validate_repair, m)?)?;
     Ok(())
 }

@@ -161,6 +161,47 @@ impl PyExecutor {
             .collect()
     }
 
+    /// Repairs allowed per episode (`--replan K`); 0 (the default): a failed gate ends the episode.
+    #[getter]
+    fn get_replan(&self) -> Vec<u32> {
+        self.inner.replan().to_vec()
+    }
+
+    /// An int (every world) or one count per world.
+    #[setter]
+    fn set_replan(&mut self, py: Python<'_>, k: &Bound<'_, PyAny>) -> PyResult<()> {
+        let n = self.inner.nworld();
+        let ks: Vec<u32> = match k.extract::<u32>() {
+            Ok(x) => vec![x; n],
+            Err(_) => k.extract::<Vec<u32>>().map_err(|_| {
+                pyo3::exceptions::PyTypeError::new_err(format!("replan: expected an integer >= 0 or {n} of them, found {}", describe(k)))
+            })?,
+        };
+        self.inner.set_replan(&ks).py_err(py)
+    }
+
+    /// The feedback events of the worlds waiting for a repair, as dicts (world, time_s, attempt,
+    /// failed actions with their gate readings, the plan's actions and states, robot and object
+    /// poses); empty when none waits.
+    fn feedback(&self, py: Python<'_>) -> PyResult<Vec<PyObject>> {
+        self.inner
+            .feedback()
+            .into_iter()
+            .map(|f| match pythonize::pythonize(py, f) {
+                Ok(obj) => Ok(obj.unbind()),
+                Err(e) => Err(pyo3::exceptions::PyRuntimeError::new_err(format!("cannot convert a feedback event: {e}"))),
+            })
+            .collect()
+    }
+
+    /// Resume waiting world `world` with a compiled effective plan (`validate_repair(...)["compiled"]`
+    /// as JSON), or give up with `None` (the world ends, failed). Raises `PlanValidationError`
+    /// (rules `execute.*`) for a plan the loader rejects, leaving the world waiting.
+    #[pyo3(signature = (world, plan_json=None))]
+    fn apply_repair(&mut self, py: Python<'_>, world: usize, plan_json: Option<&str>) -> PyResult<()> {
+        self.inner.apply_repair(world, plan_json).py_err(py)
+    }
+
     /// The validated gate config in force, as JSON.
     fn config_json(&self) -> String {
         self.inner.config().to_json()

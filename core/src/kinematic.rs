@@ -51,8 +51,8 @@ pub struct KinematicWorlds<'a> {
     pub dt_s: f64,
 }
 
-/// Run each world with `worlds[w]` set, tick after tick, until it is inactive, its fetcher's mode
-/// is a window mode, or it has run `max_ticks` ticks. Writes each run world's last tick's rows to
+/// Run each world with `worlds[w]` set, tick after tick, until it is inactive, waits for a repair
+/// (`Executor::apply_repair`), its fetcher's mode is a window mode, or it has run `max_ticks` ticks. Writes each run world's last tick's rows to
 /// `last_rows (nworld * nsub * NFIELD)`, leaves the others' untouched, and returns the ticks each
 /// world ran.
 pub fn run_to_window(
@@ -82,7 +82,7 @@ pub fn run_to_window(
         while ticks[w] < max_ticks {
             let c = ex.commands();
             let fetcher_mode = c.mode[w * NROBOT + 1];
-            if !c.active[w] || k.window.get(fetcher_mode as usize).copied().unwrap_or(false) {
+            if !c.active[w] || ex.awaiting(w) || k.window.get(fetcher_mode as usize).copied().unwrap_or(false) {
                 break;
             }
             let sync = c.sync_object[w];

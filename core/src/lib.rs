@@ -6,6 +6,7 @@
 //! - [`plan`]: action records, JSON extraction from raw model text, alias normalization.
 //! - [`validate`]: the rules of paper §4.1, every violation with a stable rule id.
 //! - [`mutate`]: the 32 single-edit mutants of paper §5.2 and their kill matrix.
+//! - [`repair`]: repair answers (`--replan K`) checked against the mission state and compiled.
 //! - [`compile`]: validated plan → DAG with stable action ids and nominal levels.
 //! - [`config`]: every gate threshold and timeout, units in the names.
 //! - [`gates`]: terminal predicates evaluated over struct-of-arrays snapshots.
@@ -21,6 +22,7 @@ pub mod plan;
 pub mod validate;
 pub mod mutate;
 pub mod compile;
+pub mod repair;
 pub mod config;
 pub mod gates;
 pub mod execute;

@@ -87,6 +87,11 @@ pub struct Object {
 pub struct Skill {
     pub id: String,
     pub aliases: Vec<String>,
+    /// A repair may repeat a failed action of this skill (`repair.retry_not_allowed` otherwise):
+    /// true for grasp, whose retry re-stages and re-aligns the arm to the observed object; false
+    /// for the transport skills, whose route-shield transport would repeat the same motion.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub retry: bool,
 }
 
 #[derive(Deserialize)]

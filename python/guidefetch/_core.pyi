@@ -53,6 +53,11 @@ def validate_plan(text: str, scene: str, schedule: str) -> str:
 def validate_plan_bytes(data: bytes, scene: str, schedule: str) -> str:
     """validate_plan over raw bytes (invalid UTF-8 -> rejected with parse.encoding)."""
 
+def validate_repair(text: str, current_compiled_json: str, feedback_json: str, scene: str, schedule: str) -> str:
+    """A repair answer checked against the mission state: JSON {decision ("repair" | "give_up"),
+    accepted, errors [{rule, message}], plan, effective, compiled (the effective plan with the kept
+    ids, new ones suffixed -r{attempt}), notes}."""
+
 def compile_plan(normalized_plan_json: str, schedule: str) -> str:
     """{"actions": [{"id", "step", "robot", "skill", "target", "params", "deps"}], "levels": [[id]]}.
     Raises PlanParseError (malformed plan) or PlanValidationError (wrong level shape)."""
@@ -158,6 +163,24 @@ class Executor:
 
     def config_json(self) -> str:
         """The validated gate config in force (all fields), as JSON."""
+
+    @property
+    def replan(self) -> list[int]:
+        """Repairs allowed per world's episode (``--replan K``); 0 (the default): a failed gate ends it.
+        Set it to an int (every world) or one count per world."""
+    @replan.setter
+    def replan(self, k: int | list[int]) -> None: ...
+
+    def feedback(self) -> list[dict[str, Any]]:
+        """The feedback events of the worlds waiting for a repair: world, time_s, attempt, failed
+        [{action, robot, skill, target, time_s, gates [{gate, measurement, threshold, threshold_field}]}],
+        actions [{id, step, robot, skill, target, state, start_s, end_s}], robots_xy [[x, y]] * 2,
+        object_pose [x, y, z, qw, qx, qy, qz] (the true pose)."""
+
+    def apply_repair(self, world: int, plan_json: str | None = None) -> None:
+        """Resume a waiting world with a compiled effective plan (validate_repair's "compiled", as
+        JSON), or give up with None (the world ends, failed). PlanValidationError (execute.*) for a
+        plan the loader rejects; the world then still waits."""
 
     @property
     def nworld(self) -> int: ...

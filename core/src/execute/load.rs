@@ -22,24 +22,37 @@ use crate::gates::Gate;
 /// The compiled plan JSON (`compile_plan` output), read with local types so the executor depends
 /// only on the documented shape.
 #[derive(Debug, Deserialize)]
-struct CompiledPlan {
-    actions: Vec<CompiledAction>,
+pub(super) struct CompiledPlan {
+    pub(super) actions: Vec<CompiledAction>,
     #[serde(default)]
     #[allow(dead_code)] // accepted as documented; execution follows `deps`, not the levels
     levels: Vec<Vec<String>>,
 }
 
 #[derive(Debug, Deserialize)]
-struct CompiledAction {
-    id: String,
-    step: i64,
-    robot: String,
-    skill: String,
-    target: String,
+pub(super) struct CompiledAction {
+    pub(super) id: String,
+    pub(super) step: i64,
+    pub(super) robot: String,
+    pub(super) skill: String,
+    pub(super) target: String,
     #[serde(default)]
-    params: serde_json::Map<String, serde_json::Value>,
+    pub(super) params: serde_json::Map<String, serde_json::Value>,
     #[serde(default)]
-    deps: Vec<String>,
+    pub(super) deps: Vec<String>,
+}
+
+/// A decoded plan: per action its robot index, skill, target, route id and dependency indices
+/// (within the plan), and the index of the visit to the final station.
+#[derive(Debug)]
+pub(super) struct Decoded {
+    pub(super) plan: CompiledPlan,
+    pub(super) robot: Vec<usize>,
+    pub(super) skill: Vec<Skill>,
+    pub(super) target: Vec<Target>,
+    pub(super) route: Vec<i32>,
+    pub(super) deps: Vec<Vec<usize>>,
+    pub(super) visit: Option<usize>,
 }
 
 /// One world's inputs. `plan_json` is a compiled plan, or `""` for a plan-invalid world (never
@@ -72,26 +85,46 @@ impl Executor {
             self.act_off.push(self.act_state.len());
             return;
         }
-        let plan: CompiledPlan = match serde_json::from_str(spec.plan_json) {
+        let ids = self.w_ids[w].clone();
+        let Some(dec) = self.decode(w, &ids, spec.schedule, spec.plan_json, violations) else {
+            self.act_off.push(self.act_state.len());
+            return;
+        };
+        let n = dec.plan.actions.len();
+        self.append_actions(w, &dec, &vec![ActionState::Pending; n], &vec![f64::NAN; n], &vec![f64::NAN; n]);
+        self.act_off.push(self.act_state.len());
+        self.w_remaining[w] = n as u32;
+        self.w_active[w] = true;
+        for r in 0..NROBOT {
+            let k = w * NROBOT + r;
+            self.rb_mode[k] = if self.rb_has_actions[k] { Mode::Idle } else { Mode::Parked };
+        }
+    }
+
+    /// Decode world `w`'s compiled plan JSON against its scene's ids (`[pickup, final, object]`) and
+    /// schedule: every `execute.*` violation goes to `violations`, and `None` is returned if any.
+    pub(super) fn decode(&self, w: usize, ids: &[String; 3], schedule: &str, plan_json: &str,
+                         violations: &mut Vec<Violation>) -> Option<Decoded> {
+        let here = |m: String| format!("world {w}: {m}");
+        let before = violations.len();
+        let mut dec_visit = None;
+        let plan: CompiledPlan = match serde_json::from_str(plan_json) {
             Ok(p) => p,
             Err(e) => {
                 violations.push(Violation::new(
                     "execute.plan_json",
                     here(format!("expected a compiled plan {{\"actions\": [...], \"levels\": [...]}}, found invalid JSON: {e}")),
                 ));
-                self.act_off.push(self.act_state.len());
-                return;
+                return None;
             }
         };
         let n = plan.actions.len();
-        let before = violations.len();
         if n == 0 || n > 64 {
             violations.push(Violation::new(
                 "execute.plan_size",
                 here(format!("expected 1..=64 actions, found {n}")),
             ));
-            self.act_off.push(self.act_state.len());
-            return;
+            return None;
         }
         // local decode
         let mut robot = vec![0usize; n];
@@ -126,33 +159,33 @@ impl Executor {
             let t = a.target.as_str();
             let want_object = matches!(skill[i], Skill::Grasp | Skill::Carry);
             target[i] = if want_object {
-                if t != spec.object_id {
+                if t != ids[2].as_str() {
                     violations.push(Violation::new(
                         "execute.target",
-                        at(format!("expected object {:?}, found {t:?}", spec.object_id)),
+                        at(format!("expected object {:?}, found {t:?}", ids[2].as_str())),
                     ));
                 }
                 Target::Object
-            } else if t == spec.pickup_id {
+            } else if t == ids[0].as_str() {
                 Target::Pickup
-            } else if t == spec.final_id {
+            } else if t == ids[1].as_str() {
                 Target::Final
             } else {
                 violations.push(Violation::new(
                     "execute.target",
                     at(format!(
                         "expected pickup station {:?} or final station {:?}, found {t:?}",
-                        spec.pickup_id, spec.final_id
+                        ids[0].as_str(), ids[1].as_str()
                     )),
                 ));
                 Target::Final
             };
             if skill[i] == Skill::Carry {
                 if let Some(d) = a.params.get("destination") {
-                    if d.as_str() != Some(spec.final_id) {
+                    if d.as_str() != Some(ids[1].as_str()) {
                         violations.push(Violation::new(
                             "execute.target",
-                            at(format!("expected carry destination {:?}, found {d}", spec.final_id)),
+                            at(format!("expected carry destination {:?}, found {d}", ids[1].as_str())),
                         ));
                     }
                 }
@@ -259,21 +292,28 @@ impl Executor {
                 ));
             }
             let guider_acts = robot.iter().filter(|&&r| r == 0).count();
-            if (spec.schedule == "sequential") != (guider_acts == 0) {
+            if (schedule == "sequential") != (guider_acts == 0) {
                 violations.push(Violation::new(
                     "execute.schedule",
-                    here(format!("expected guider actions only in a parallel plan, found {guider_acts} under {:?}", spec.schedule)),
+                    here(format!("expected guider actions only in a parallel plan, found {guider_acts} under {:?}", schedule)),
                 ));
             }
-            if let Some(v) = visit {
-                self.w_visit_action[w] = self.act_state.len() + v;
-            }
+            dec_visit = visit;
         }
         if violations.len() != before {
-            self.act_off.push(self.act_state.len());
-            return;
+            return None;
         }
+        Some(Decoded { plan, robot, skill, target, route, deps, visit: dec_visit })
+    }
+
+    /// Append a decoded plan's actions to the flat arrays with the given states and times (the
+    /// world's range is set by the caller); marks the robots that have actions.
+    pub(super) fn append_actions(&mut self, w: usize, dec: &Decoded, state: &[ActionState], start_s: &[f64], end_s: &[f64]) {
+        let Decoded { plan, robot, skill, target, route, deps, visit } = dec;
         let base = self.act_state.len();
+        if let Some(v) = visit {
+            self.w_visit_action[w] = base + v;
+        }
         for (i, a) in plan.actions.iter().enumerate() {
             self.act_robot.push(robot[i] as u8);
             self.act_skill.push(skill[i]);
@@ -288,9 +328,9 @@ impl Executor {
             });
             self.act_deps.extend(deps[i].iter().map(|&d| base + d));
             self.act_dep_off.push(self.act_deps.len());
-            self.act_state.push(ActionState::Pending);
-            self.act_start_s.push(f64::NAN);
-            self.act_end_s.push(f64::NAN);
+            self.act_state.push(state[i]);
+            self.act_start_s.push(start_s[i]);
+            self.act_end_s.push(end_s[i]);
             self.act_meta.push(ActionMeta {
                 id: a.id.clone(),
                 step: a.step,
@@ -300,15 +340,9 @@ impl Executor {
             });
             self.rb_has_actions[w * NROBOT + robot[i]] = true;
         }
-        self.act_off.push(self.act_state.len());
-        self.w_remaining[w] = n as u32;
-        self.w_active[w] = true;
-        for r in 0..NROBOT {
-            let k = w * NROBOT + r;
-            self.rb_mode[k] = if self.rb_has_actions[k] { Mode::Idle } else { Mode::Parked };
-        }
     }
 }
+
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used)] // tests: a failed unwrap is the failure report

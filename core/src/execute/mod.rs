@@ -25,11 +25,13 @@
 //! `guidefetch_core::execute::...`.
 mod abi;
 mod load;
+mod repair;
 mod results;
 mod step;
 
 pub use abi::{field, Mode, Skill, MODES, NFIELD, NROBOT, NROUTE, ROBOTS, ROUTES, SKILLS, SNAPSHOT_FIELDS};
 pub use load::WorldSpec;
+pub use repair::{Feedback, FailedAction, GateReading};
 pub use results::{
     ActionResult, HoldTrace, LiftMeasurements, PathsM, SegmentsM, Terminal, Transition, WorldResult, TRACE_EVERY_FRAMES,
 };
@@ -81,7 +83,7 @@ enum Event {
 pub const GATE_NON_FINITE: &str = Gate::SnapshotNonFinite.id();
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Failure {
+pub(crate) enum Failure {
     Gate(Gate),
     Hold(HoldVerdict),
 }
@@ -109,8 +111,9 @@ pub struct Executor {
     route_end_xy: Vec<f64>,
     schedules: Vec<String>,
 
-    // actions (flat over the batch)
+    // actions (flat over the batch; world w's are `w_act[w]`, a repair appends a new range)
     act_off: Vec<usize>,
+    w_act: Vec<std::ops::Range<usize>>,
     act_robot: Vec<u8>,
     act_skill: Vec<Skill>,
     act_target: Vec<Target>,
@@ -158,6 +161,14 @@ pub struct Executor {
     w_segment_m: Vec<[f64; NROUTE]>,
     w_segment_used: Vec<[bool; NROUTE]>,
     w_transitions: Vec<Vec<Transition>>,
+
+    // replanning (`repair.rs`): repairs allowed per episode, repairs requested so far, the
+    // feedback of a world waiting for its repair, its last row, and its scene's target ids
+    replan_max: Vec<u32>,
+    w_attempts: Vec<u32>,
+    w_feedback: Vec<Option<Feedback>>,
+    w_last_row: Vec<[f64; NFIELD]>,
+    w_ids: Vec<[String; 3]>,
 
     commands: Commands,
 }
@@ -235,6 +246,12 @@ impl Executor {
             w_segment_m: vec![[0.0; NROUTE]; nworld],
             w_segment_used: vec![[false; NROUTE]; nworld],
             w_transitions: Vec::with_capacity(nworld),
+            w_act: Vec::with_capacity(nworld),
+            replan_max: vec![0; nworld],
+            w_attempts: vec![0; nworld],
+            w_feedback: vec![None; nworld],
+            w_last_row: vec![[0.0; NFIELD]; nworld],
+            w_ids: worlds.iter().map(|s| [s.pickup_id.to_string(), s.final_id.to_string(), s.object_id.to_string()]).collect(),
             commands: Commands {
                 mode: vec![Mode::Parked as i32; nrb],
                 route: vec![-1; nrb],
@@ -251,6 +268,7 @@ impl Executor {
         if !violations.is_empty() {
             return Err(Error::Validation(violations));
         }
+        ex.w_act = (0..nworld).map(|w| ex.act_off[w]..ex.act_off[w + 1]).collect();
         ex.write_commands();
         Ok(ex)
     }

@@ -35,8 +35,10 @@ impl Executor {
             .collect()
     }
 
-    fn world_result(&self, w: usize) -> WorldResult {
-        let actions = (self.act_off[w]..self.act_off[w + 1])
+    /// World `w`'s actions with their states and times (the result's `actions`).
+    pub(super) fn action_results(&self, w: usize) -> Vec<ActionResult> {
+        self.w_act[w]
+            .clone()
             .map(|a| {
                 let m = &self.act_meta[a];
                 ActionResult {
@@ -50,7 +52,11 @@ impl Executor {
                     end_s: finite(self.act_end_s[a]),
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    fn world_result(&self, w: usize) -> WorldResult {
+        let actions = self.action_results(w);
         let tb = self.w_terminal[w];
         let terminal = Terminal {
             b_visit: tb[B_VISIT],

@@ -2,7 +2,7 @@
 //! grasp phase sequence (STAGE → APPROACH → CLOSE → LIFT → HOLD), releases, failure propagation
 //! and the commands for the next control tick (timing rules in the module doc of `execute`).
 use super::abi::{field, Mode, Skill, Target, NFIELD, NROBOT, NROUTE, ROBOTS, ROUTES};
-use super::results::{Transition, TRACE_EVERY_FRAMES};
+use super::results::{HoldTrace, Transition, TRACE_EVERY_FRAMES};
 use super::{ActionState, Commands, Event, Executor, Failure, B_DELIVERY, B_GRASP, B_LIFT, B_PICKUP, B_RETAIN, B_VISIT};
 use crate::error::{Error, Result};
 use crate::gates::{self, Gate, HoldWindow};
@@ -86,7 +86,8 @@ impl Executor {
                 }
             }
             let mut any_success = false;
-            let mut any_failure = false;
+            let mut failed = [(0usize, 0usize, Failure::Gate(Gate::PlanInvalid)); NROBOT];
+            let mut nfailed = 0;
             for (r, ev) in events.iter().enumerate() {
                 match *ev {
                     Event::None => {}
@@ -95,14 +96,20 @@ impl Executor {
                         any_success = true;
                     }
                     Event::Failed(f) => {
+                        failed[nfailed] = (r, self.rb_action[w * NROBOT + r] as usize, f);
+                        nfailed += 1;
                         self.fail_action(w, r, t, f);
-                        any_failure = true;
                     }
                 }
             }
-            if any_failure {
-                self.end_world(w, t, false);
-                return;
+            if nfailed > 0 {
+                if self.can_suspend(w) {
+                    // replanning: the failed branch waits for its repair, the other goes on
+                    self.suspend(w, t, row, &failed[..nfailed]);
+                } else {
+                    self.end_world(w, t, false);
+                    return;
+                }
             }
             if self.w_remaining[w] == 0 {
                 self.end_world(w, t, true);
@@ -117,6 +124,7 @@ impl Executor {
                 return;
             }
         }
+        self.keep_row(w, &rows[(nsub - 1) * NFIELD..]);
     }
 
     fn accumulate_paths(&mut self, w: usize, row: &[f64]) {
@@ -278,7 +286,7 @@ impl Executor {
         }
     }
 
-    fn set_mode(&mut self, w: usize, r: usize, mode: Mode, route: i32, t: f64) {
+    pub(super) fn set_mode(&mut self, w: usize, r: usize, mode: Mode, route: i32, t: f64) {
         let rb = w * NROBOT + r;
         self.rb_mode[rb] = mode;
         self.rb_route[rb] = route;
@@ -346,8 +354,8 @@ impl Executor {
 
     /// Start every pending action whose dependencies all succeeded and whose robot is idle
     /// (lowest index first), then put robots left without an action in IDLE or DONE.
-    fn release(&mut self, w: usize, t: f64, row: &[f64]) {
-        for a in self.act_off[w]..self.act_off[w + 1] {
+    pub(super) fn release(&mut self, w: usize, t: f64, row: &[f64]) {
+        for a in self.w_act[w].clone() {
             if self.act_state[a] != ActionState::Pending {
                 continue;
             }
@@ -375,6 +383,16 @@ impl Executor {
                     self.w_z0[w] = row[field::OBJECT_Z];
                     self.w_peak_rise_m[w] = f64::NEG_INFINITY;
                     self.w_hold[w] = HoldWindow::default();
+                    // measurements, trace and window gates are those of this attempt (a repair's
+                    // grasp starts them again; the first grasp finds them at their initial values)
+                    self.w_hold_evaluated[w] = false;
+                    self.w_lift_frames_seen[w] = 0;
+                    self.w_trace[w] = HoldTrace { every_frames: TRACE_EVERY_FRAMES, ..HoldTrace::default() };
+                    self.w_trace_frames[w] = 0;
+                    self.w_sync[w] = false;
+                    for b in [B_GRASP, B_LIFT, B_RETAIN] {
+                        self.w_terminal[w][b] = false;
+                    }
                     self.set_mode(w, r, Mode::Stage, -1, t);
                 }
             }
@@ -384,7 +402,7 @@ impl Executor {
             if !self.rb_has_actions[rb] || self.rb_action[rb] >= 0 {
                 continue;
             }
-            let pending = (self.act_off[w]..self.act_off[w + 1])
+            let pending = (self.w_act[w].clone())
                 .any(|a| self.act_robot[a] as usize == r && self.act_state[a] == ActionState::Pending);
             let mode = if pending { Mode::Idle } else { Mode::Done };
             if self.rb_mode[rb] != mode {
@@ -393,7 +411,8 @@ impl Executor {
         }
     }
 
-    fn end_world(&mut self, w: usize, t: f64, success: bool) {
+    pub(super) fn end_world(&mut self, w: usize, t: f64, success: bool) {
+        self.restore_feedback(w);
         self.w_active[w] = false;
         self.w_time_s[w] = t;
         if success {
@@ -435,7 +454,7 @@ impl Executor {
         }
     }
 
-    fn write_commands_of(&mut self, w: usize) {
+    pub(super) fn write_commands_of(&mut self, w: usize) {
         for r in 0..NROBOT {
             let rb = w * NROBOT + r;
             self.commands.mode[rb] = self.rb_mode[rb] as i32;

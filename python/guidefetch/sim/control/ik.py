@@ -71,6 +71,18 @@ def registered_handle_pose(scene: str) -> tuple[np.ndarray, np.ndarray]:
     return pos, rz @ flip
 
 
+def handle_pose_of(object_xyz: np.ndarray, object_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """World position (3,) and orientation (3, 3) of the handle's grasp reference of an upright
+    cup at ``object_xyz`` (its body origin) with heading ``object_yaw`` (a repair's re-alignment
+    to the observed pose; :func:`registered_handle_pose` is the same for the registered pose)."""
+    from guidefetch.sim.model.objects import grasp_ref_local_m
+
+    c, s = math.cos(object_yaw), math.sin(object_yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    pos = np.asarray(object_xyz, float) + rz @ np.array(grasp_ref_local_m())
+    return pos, rz @ np.diag([-1.0, -1.0, 1.0])
+
+
 @functools.lru_cache(maxsize=1)
 def _ik_model() -> mujoco.MjModel:
     """The fetcher's trunk (a mocap body) and arm only: the kinematics the IK needs."""
