@@ -53,6 +53,8 @@ def _axes(v: dict) -> dict:
     ov = dict(v["overrides"])
     if float(v.get("perturbation_scale", 1.0)) != 1.0:
         ov["perturbation_scale"] = float(v["perturbation_scale"])
+    if int(v.get("replan", 0)):
+        ov["replan"] = int(v["replan"])
     return ov
 
 
@@ -148,7 +150,7 @@ def robustness_frames(out: str | Path) -> tuple[pl.DataFrame, pl.DataFrame]:
     out = Path(out)
     rows, gates = [], []
     for v in _variants(out):
-        if v["overrides"]:
+        if v["overrides"] or int(v.get("replan", 0)):      # replanning variants: sweep/replanning.py
             continue
         d = out / VARIANTS_DIR / v["id"]
         if not ((d / "records.jsonl").exists() and (d / "records.jsonl").stat().st_size):
@@ -240,11 +242,17 @@ def _robustness_axes(ax) -> None:
 
 def write_sweep_tables(out: str | Path, **kw) -> list[Path]:
     """Write ``OUT/tables/sweep.{md,tex,csv}`` and, when the sweep varies the perturbation scale,
-    ``robustness.{md,tex,csv,png,pdf}``; return the paths."""
+    ``robustness.{md,tex,csv,png,pdf}``, and when it varies ``replan``, ``replanning`` (with a
+    figure) and ``repairs`` (``sweep/replanning.py``); return the paths."""
     out = Path(out)
     paths = write_table(sweep_table(out, **kw), out / TABLES_DIR)
-    scales = {float(v.get("perturbation_scale", 1.0)) for v in _variants(out) if not v["overrides"]}
+    variants = _variants(out)
+    scales = {float(v.get("perturbation_scale", 1.0)) for v in variants if not v["overrides"]}
     if len(scales) > 1:
         paths += write_table(robustness_table(out), out / TABLES_DIR)
         paths += write_robustness_figure(out, out / TABLES_DIR / "robustness")
+    if any(int(v.get("replan", 0)) for v in variants):
+        from guidefetch.sweep.replanning import write_replanning
+
+        paths += write_replanning(out, variants, out / TABLES_DIR)
     return paths

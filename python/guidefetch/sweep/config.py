@@ -20,6 +20,9 @@ A sweep file is TOML (``.toml``) or JSON (``.json``) with these keys (all but ``
     [[variant]]                          # extra explicit variants (tables of overrides)
     hold_s = 2.0
 
+``replan`` (repairs per episode, an integer 0..16; 0 = the paper's protocol) is an axis the same way;
+its variants share a batch with the others of the same gates (``sweeps/replanning.toml``).
+
 ``perturbation_scale`` (``[grid]``, ``[gates]`` or a ``[[variant]]``) is an axis like a threshold:
 it multiplies the paper's perturbation bounds (``sim/model/perturb.py``; 1 = the paper, the default).
 Variants that differ only in their scale run locally as ONE batch (one backend launch, e.g. one
@@ -53,6 +56,7 @@ _KEYS = {"name", "backend", "scenes", "seeds", "provenance", "schedules", "gait"
          "max_retries", "cpus_per_worker", "gates", "grid", "variant", "description"}
 _ID_OK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 SCALE_KEY = "perturbation_scale"
+REPLAN_KEY = "replan"      # repairs per episode (runner/repair.py), an axis like the scale; 0 = the paper
 
 
 def default_gates() -> dict:
@@ -73,6 +77,18 @@ def normalize_overrides(overrides: dict, defaults: dict | None = None, where: st
     defaults = default_gates() if defaults is None else defaults
     out = {}
     for k, v in overrides.items():
+        if k == REPLAN_KEY:
+            from guidefetch.runner.repair import check_replan
+
+            if isinstance(v, float) and v.is_integer():
+                v = int(v)
+            try:
+                n = check_replan(v)
+            except ConfigError as e:
+                raise ConfigError(f"{where}.{k}: {e}") from None
+            if n:
+                out[k] = n
+            continue
         if k == SCALE_KEY:
             from guidefetch.sim.model.perturb import scale_problem
 
@@ -108,17 +124,20 @@ class Variant:
     overrides: dict
     gates: dict
     perturbation_scale: float = 1.0
+    replan: int = 0
 
     def to_json(self) -> dict:
-        return {"id": self.id, "overrides": self.overrides, "gates": self.gates,
-                "perturbation_scale": self.perturbation_scale}
+        out = {"id": self.id, "overrides": self.overrides, "gates": self.gates,
+               "perturbation_scale": self.perturbation_scale}
+        return out | ({"replan": self.replan} if self.replan else {})
 
 
 def make_variant(overrides: dict, defaults: dict | None = None) -> Variant:
     defaults = default_gates() if defaults is None else defaults
     norm = normalize_overrides(overrides, defaults)
-    gate_over = {k: v for k, v in norm.items() if k != SCALE_KEY}
-    return Variant(variant_id(norm, defaults), gate_over, defaults | gate_over, norm.get(SCALE_KEY, 1.0))
+    gate_over = {k: v for k, v in norm.items() if k not in (SCALE_KEY, REPLAN_KEY)}
+    return Variant(variant_id(norm, defaults), gate_over, defaults | gate_over, norm.get(SCALE_KEY, 1.0),
+                   int(norm.get(REPLAN_KEY, 0)))
 
 
 def check_gates(gates: dict, where: str) -> None:

@@ -105,7 +105,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, use_ray: bool = False, ray_a
 
 def _run_local(cfg: SweepConfig, todo, merged: MergedRecords, progress: bool) -> None:
     """One batch per gate configuration; variants that differ only in their perturbation scale
-    share it (one backend launch over all their worlds)."""
+    or their repairs per episode share it (one backend launch over all their worlds)."""
     import json
 
     from guidefetch.runner.batch import RunGroup, run_groups
@@ -118,7 +118,7 @@ def _run_local(cfg: SweepConfig, todo, merged: MergedRecords, progress: bool) ->
         n = sum(1 for x, _ in todo if x in {v.id for v in vs})
         _log(progress, f"variants {', '.join(v.id for v in vs)}: one batch of {n} episodes")
         # the full list goes in (run_groups skips recorded keys), so each manifest names every episode
-        run_groups([RunGroup(cfg.episodes, variant_dir(merged.out, v.id), v.perturbation_scale) for v in vs],
+        run_groups([RunGroup(cfg.episodes, variant_dir(merged.out, v.id), v.perturbation_scale, v.replan) for v in vs],
                    backend=cfg.backend, resume=True, gate_overrides=vs[0].overrides, progress=progress,
                    **batch_kw(cfg.backend, cfg.gait, None))
         for v in vs:
