@@ -144,7 +144,7 @@ def test_experiment_arguments_are_validated_with_clear_errors():
         (dict(seeds=-1), "seeds"),
         (dict(seeds=[0, -2]), r"seeds: expected seeds from 0 to \d+ \(2\*\*63 - 1\); found -2"),
         (dict(seeds=True), "seeds"),
-        (dict(schedules="both"), r"schedules: expected some of sequential, parallel, found \['both'\]"),
+        (dict(schedules="both"), r"schedules: expected some of sequential, parallel, auto, found \['both'\]"),
         (dict(backend="gpu"), "backend: expected one of cpu, warp, found 'gpu'"),
         (dict(gates={"tilt_max_deg": 0}), "tilt_max_deg: expected a value in"),
         (dict(gates=3), "gates: expected a GateConfig or a dict"),

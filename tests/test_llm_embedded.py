@@ -58,3 +58,29 @@ def test_cli_without_server_uses_the_embedded_model(capsys):
     assert len(out["llm"]["attempts"]) == 1
     assert out["validation"]["accepted"] == out["accepted"]
     assert out["raw"] == out["llm"]["attempts"][-1]["raw_response"]
+
+
+def test_online_auto_run_with_the_embedded_model(tmp_path):
+    # --schedules auto end to end: the model answers the goal-only prompt, the schedule is read from
+    # its plan (an invalid one is recorded as plan.invalid), the record carries the choice
+    import re
+
+    import guidefetch as gf
+    from guidefetch.plans import attempt_texts
+    from guidefetch.schedule_choice import estimated_makespans, reference_schedule
+
+    cfg = ClientConfig.resolve(env={}, max_attempts=1)
+    run = gf.Experiment(scenes="home", seeds=[0], schedules="auto", provenance="online", llm=cfg).run(
+        tmp_path / "r", progress=False)
+    (r,) = run.raw_records()
+    assert r["episode_id"] == "home-s00-online-auto" and r["llm"]["client"] == "embedded"
+    c = r["schedule_choice"]
+    assert c["chosen"] == r["schedule"] and c["reference"] == reference_schedule(estimated_makespans("home"))
+    assert "Structure A" in r["llm"]["prompt"] and not re.search("sequential|parallel", r["llm"]["prompt"], re.I)
+    (att,) = r["llm"]["attempts"]
+    if att["outcome"] != "truncated":
+        assert conforms(json.loads(attempt_texts(r)[0]), plan_json_schema("home", "auto"))
+    assert (r["first_failed_gate"] == "plan.invalid") == (not r["plan"]["validation"]["accepted"])
+    t1 = run.tables()["table1_success"]
+    (row,) = t1.filter(t1["evaluation"] == "Schedule-choice agreement").iter_rows(named=True)
+    assert row["n"] == 1 and row["k"] == int(r["plan"]["validation"]["accepted"] and c["chosen"] == c["reference"])

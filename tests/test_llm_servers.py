@@ -166,3 +166,41 @@ def test_concurrent_plans_against_the_server_come_back_in_order(tmp_path, llama_
 def test_online_run_against_llama_server(tmp_path, llama_server):
     recs = _reproduce(tmp_path, llama_server)
     _check(recs, llama_server, "json_schema")
+
+
+def test_repair_request_answered_by_llama_cpp_pythons_server(tmp_path, llama_cpp_python_server):
+    """Replanning against the real server: one episode whose gripper never closes (a fault knob)
+    fails its grasp gate; the repair request goes to the served SmolLM2 model over HTTP, and its
+    answer is validated against the mission state and recorded, whatever it is. The episode's
+    first plan is the scripted one (this model gives no valid plans: README, "LLM servers"), so
+    the episode reaches its grasp; only the repair comes from the model."""
+    from guidefetch.configs import LLMConfig
+    from guidefetch.planners import FunctionPlanner, LLMPlanner
+    from guidefetch.runner.batch import RunGroup, run_groups
+    from guidefetch.runner.repair import RepairRequest
+    from guidefetch.runner.store import Episode
+    from guidefetch.sim.control.controllers import ControllerConfig
+
+    llm = LLMPlanner(LLMConfig(api="openai", endpoint=llama_cpp_python_server, model="smollm2", max_attempts=1))
+    asked = []
+
+    def plan(request):
+        if isinstance(request, RepairRequest):
+            asked.append(request)
+            return llm(request)
+        return _core.scripted_plan_json(request.scene, request.schedule)
+
+    out = tmp_path / "run"
+    run_groups([RunGroup([Episode("home", 0, "online", "parallel")], out, 1.0, 1)], progress=False,
+               controller=ControllerConfig(fault_gripper_never_closes=True),
+               planner=FunctionPlanner(plan, label="scripted-then-llm"))
+    (rec,) = RecordStore(out).read()
+    json.loads(_core.check_record(json.dumps(rec)))
+    assert len(asked) == 1 and "Repair request" in asked[0].prompt
+    (rep,) = rec["repairs"]
+    assert rep["trigger"]["failed"][0]["gates"][0]["gate"] == "grasp.bilateral_contact"
+    assert rep["answer"] and rep["latency_s"] > 0                 # the model answered over HTTP
+    assert rep["decision"] in ("repair", "give_up") and isinstance(rep["accepted"], bool)
+    assert rep["accepted"] or rep["errors"]                        # a rejection says why
+    assert not any(e["rule"] == "repair.planner_error" for e in rep["errors"]), rep["errors"]
+    assert not rec["success"]                                      # the gripper never closes

@@ -40,6 +40,8 @@ def render() -> str:
             out.append(f"{name}: dict[str, int]")
         elif isinstance(obj, int):
             out.append(f"{name}: int")
+        elif isinstance(obj, str):
+            out.append(f"{name}: str")
     out.append(f"__all__ = {list(vocab.__all__)!r}")
     return "\n".join(out) + "\n"
 

@@ -88,6 +88,24 @@ class Executor:
         """The validated gate config in force (all fields), as JSON."""
 
     @property
+    def replan(self) -> list[int]:
+        """Repairs allowed per world's episode (``--replan K``); 0 (the default): a failed gate ends it.
+        Set it to an int (every world) or one count per world."""
+    @replan.setter
+    def replan(self, k: int | list[int]) -> None: ...
+
+    def feedback(self) -> list[dict[str, Any]]:
+        """The feedback events of the worlds waiting for a repair: world, time_s, attempt, failed
+        [{action, robot, skill, target, time_s, gates [{gate, measurement, threshold, threshold_field}]}],
+        actions [{id, step, robot, skill, target, state, start_s, end_s}], robots_xy [[x, y]] * 2,
+        object_pose [x, y, z, qw, qx, qy, qz] (the true pose)."""
+
+    def apply_repair(self, world: int, plan_json: str | None = None) -> None:
+        """Resume a waiting world with a compiled effective plan (validate_repair's "compiled", as
+        JSON), or give up with None (the world ends, failed). PlanValidationError (execute.*) for a
+        plan the loader rejects; the world then still waits."""
+
+    @property
     def nworld(self) -> int: ...
     @property
     def dt_s(self) -> float: ...

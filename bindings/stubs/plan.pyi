@@ -47,6 +47,11 @@ def validate_plan(text: str, scene: str, schedule: str) -> str:
 def validate_plan_bytes(data: bytes, scene: str, schedule: str) -> str:
     """validate_plan over raw bytes (invalid UTF-8 -> rejected with parse.encoding)."""
 
+def validate_repair(text: str, current_compiled_json: str, feedback_json: str, scene: str, schedule: str) -> str:
+    """A repair answer checked against the mission state: JSON {decision ("repair" | "give_up"),
+    accepted, errors [{rule, message}], plan, effective, compiled (the effective plan with the kept
+    ids, new ones suffixed -r{attempt}), notes}."""
+
 def compile_plan(normalized_plan_json: str, schedule: str) -> str:
     """{"actions": [{"id", "step", "robot", "skill", "target", "params", "deps"}], "levels": [[id]]}.
     Raises PlanParseError (malformed plan) or PlanValidationError (wrong level shape)."""

@@ -4,13 +4,20 @@
 //! one action (inventory) or changes exactly one field, leaving every other field unchanged. Every
 //! mutant goes through the same text → parse → normalize → validate path as a model response; the
 //! kill matrix records which rule ids fired for each.
+//!
+//! The repair class (`repair`): repair answers for three mission states (a failed grasp under
+//! each schedule, a timed-out move), each a valid control and single-edit mutants with the rule
+//! id each must fire (`repair.*`, or a plan rule on the effective plan).
 use std::collections::BTreeMap;
 
 use serde::Serialize;
 use serde_json::{json, Value};
 
+use crate::compile::compile;
 use crate::error::Violation;
 use crate::plan::{scripted_plan, Schedule};
+use crate::record::ActionState;
+use crate::repair::{check_repair, ActionStatus, RepairState};
 use crate::registry::Registry;
 use crate::validate::check_text;
 use crate::Result;
@@ -160,13 +167,143 @@ pub struct MutationReport {
     pub controls: Vec<ControlResult>,
     pub mutants: Vec<MutantResult>,
     pub summary: Summary,
+    /// The repair class (`--replan`): repair answers checked against a mission state.
+    pub repair: RepairReport,
 }
 
 impl MutationReport {
-    /// Both controls accepted and every mutant rejected.
+    /// Both controls accepted, every mutant rejected, and every repair mutant rejected with its
+    /// expected rule id.
     pub fn passed(&self) -> bool {
-        self.summary.controls_accepted == self.controls.len() && self.summary.rejected == self.summary.mutants
+        self.summary.controls_accepted == self.controls.len()
+            && self.summary.rejected == self.summary.mutants
+            && self.repair.controls.iter().all(|c| c.accepted)
+            && self.repair.mutants.iter().all(|m| m.killed)
     }
+}
+
+/// One repair mutant: a single edit of a valid repair answer for a mission state, and the rule
+/// id that must reject it.
+#[derive(Debug, Clone, Serialize)]
+pub struct RepairMutantResult {
+    pub id: String,
+    pub state: &'static str,
+    pub edit: String,
+    pub expected_rule: &'static str,
+    pub rejected: bool,
+    /// Rejected, with the expected rule among the rules that fired.
+    pub killed: bool,
+    pub rules: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RepairControlResult {
+    pub state: &'static str,
+    pub accepted: bool,
+    pub errors: Vec<Violation>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RepairReport {
+    pub controls: Vec<RepairControlResult>,
+    pub mutants: Vec<RepairMutantResult>,
+}
+
+/// The mission states of the repair class (home scene): each a schedule, the compiled scripted
+/// plan's action states (in plan order) and a valid repair answer (the control).
+fn repair_states() -> Vec<(&'static str, Schedule, [ActionState; 4])> {
+    use ActionState::*;
+    vec![
+        // parallel: guider still navigating, fetcher moved, its grasp failed
+        ("parallel-grasp-failed", Schedule::Parallel, [Running, Succeeded, Failed, Pending]),
+        // sequential: both moves done, the grasp failed
+        ("sequential-grasp-failed", Schedule::Sequential, [Succeeded, Succeeded, Failed, Pending]),
+        // sequential: the move to the pickup station timed out
+        ("sequential-move-failed", Schedule::Sequential, [Succeeded, Failed, Pending, Pending]),
+    ]
+}
+
+/// Run the repair class: per state its control (the failed and pending actions again, which is
+/// accepted where the failed skill allows a retry) and its mutants with their expected rule ids.
+pub fn repair_mutation_test(reg: &Registry) -> Result<RepairReport> {
+    let mut controls = Vec::new();
+    let mut mutants = Vec::new();
+    for (name, schedule, states) in repair_states() {
+        let plan = scripted_plan(reg, schedule);
+        let compiled = compile(&plan, schedule)?;
+        let state = RepairState {
+            attempt: 1,
+            actions: compiled.actions.iter().zip(states).map(|(a, s)| ActionStatus { id: a.id.clone(), state: s }).collect(),
+        };
+        let rest: Vec<Value> = plan
+            .actions
+            .iter()
+            .zip(states)
+            .filter(|(_, s)| matches!(s, ActionState::Failed | ActionState::Pending))
+            .map(|(a, _)| serde_json::to_value(a).expect("an Action always converts"))
+            .collect();
+        let answer = json!({ "actions": rest });
+        let check = |v: &Value| check_repair(&v.to_string(), &compiled, &state, reg, schedule);
+        let all: Vec<Value> = plan.actions.iter().map(|a| serde_json::to_value(a).expect("an Action always converts")).collect();
+        let edits: Vec<(&'static str, String, Value)> = match name {
+            "parallel-grasp-failed" => vec![
+                ("repair.repeats_done", "add the succeeded fetcher move".into(), with_first(&answer, &all[1])),
+                ("repair.running", "add the running guider navigate".into(), with_first(&answer, &all[0])),
+                ("repair.not_from_state", "drop the grasp (carry without holding)".into(), without(&answer, 0)),
+                ("target.unregistered", "grasp target -> pantry".into(), set(&answer, 0, "target", json!("pantry"))),
+                ("capability.skill", "grasp robot -> guider".into(), set(&answer, 0, "robot", json!("guider"))),
+                ("carry.destination", "carry destination -> kitchen_counter".into(), set_param(&answer, 1, json!("kitchen_counter"))),
+            ],
+            "sequential-grasp-failed" => vec![
+                ("schedule.structure", "grasp step 3 -> 2".into(), set(&answer, 0, "step", json!(2))),
+                ("inventory.count", "drop the carry".into(), without(&answer, 1)),
+            ],
+            _ => vec![("repair.retry_not_allowed", "retry the timed-out move".into(), answer.clone())],
+        };
+        let o = check(&answer);
+        let retry_ok = name != "sequential-move-failed";
+        if retry_ok {
+            controls.push(RepairControlResult { state: name, accepted: o.accepted && o.decision == "repair", errors: o.errors });
+        }
+        for (k, (rule, edit, v)) in edits.into_iter().enumerate() {
+            let o = check(&v);
+            let rules = distinct_rules(&o.errors);
+            mutants.push(RepairMutantResult {
+                id: format!("repair-{name}-{:02}", k + 1),
+                state: name,
+                edit,
+                expected_rule: rule,
+                rejected: !o.accepted,
+                killed: !o.accepted && rules.iter().any(|r| r == rule),
+                rules,
+            });
+        }
+    }
+    Ok(RepairReport { controls, mutants })
+}
+
+fn with_first(answer: &Value, action: &Value) -> Value {
+    let mut v = answer.clone();
+    v["actions"].as_array_mut().expect("an answer has actions").insert(0, action.clone());
+    v
+}
+
+fn without(answer: &Value, i: usize) -> Value {
+    let mut v = answer.clone();
+    v["actions"].as_array_mut().expect("an answer has actions").remove(i);
+    v
+}
+
+fn set(answer: &Value, i: usize, field: &str, val: Value) -> Value {
+    let mut v = answer.clone();
+    v["actions"][i][field] = val;
+    v
+}
+
+fn set_param(answer: &Value, i: usize, val: Value) -> Value {
+    let mut v = answer.clone();
+    v["actions"][i]["params"]["destination"] = val;
+    v
 }
 
 fn distinct_rules(errors: &[Violation]) -> Vec<String> {
@@ -223,7 +360,8 @@ pub fn mutation_test() -> Result<MutationReport> {
         rejected: mutants.iter().filter(|m| m.rejected).count(),
         by_category,
     };
-    Ok(MutationReport { controls, mutants, summary })
+    let repair = repair_mutation_test(reg)?;
+    Ok(MutationReport { controls, mutants, summary, repair })
 }
 
 /// `mutation_test()` of the Python API.

@@ -50,7 +50,7 @@ from guidefetch.planners import (
 from guidefetch.runner.store import Episode, RecordStore, episode_list
 from guidefetch.sim.backends.warp.settings import WarpSettings
 from guidefetch.sim.control.controllers import ControllerConfig
-from guidefetch.vocab import SCENES, SCHEDULES
+from guidefetch.vocab import SCENES, SCHEDULE_REQUESTS, SCHEDULES
 
 if TYPE_CHECKING:
     from guidefetch.analysis.load import LoadResult
@@ -180,7 +180,10 @@ class Experiment:
         A count (``30`` → seeds 0..29), a range string ``"3-7"``, a list string ``"1,4,9"`` or a
         list of non-negative ints.
     schedules:
-        ``"sequential"``, ``"parallel"`` or both (default both).
+        ``"sequential"``, ``"parallel"`` or both (default both), and/or ``"auto"``: the planner
+        chooses the schedule from a prompt that states the goal only; the scripted plans choose
+        by the estimated makespan (:mod:`guidefetch.schedule_choice`). An ``auto`` episode's id ends
+        in ``-auto``, its record's ``schedule`` is the chosen one and ``schedule_choice`` says how.
     provenance:
         Labels of the plan sources: ``"scripted"`` (the reference plans), ``"online"`` (the LLM of
         ``llm``) and/or the label of ``planner``; e.g. ``["scripted", "my-planner"]``. At most one
@@ -242,9 +245,10 @@ class Experiment:
         require_scene_reach(self.scenes)     # file scenes: the checks that need the robot model (SceneError)
         self.seeds: tuple[int, ...] = tuple(_seeds(seeds))
         self.schedules: tuple[str, ...] = tuple(_names(schedules, "schedules"))
-        bad = [s for s in self.schedules if s not in SCHEDULES]
+        bad = [s for s in self.schedules if s not in SCHEDULE_REQUESTS]
         if bad:
-            raise ConfigError(f"{argument('schedules')}: expected some of {', '.join(SCHEDULES)}, found {bad}")
+            raise ConfigError(f"{argument('schedules')}: expected some of {', '.join(SCHEDULE_REQUESTS)}, "
+                              f"found {bad}")
         self.labels, self.planner = _plan_sources(provenance, planner)
         if backend not in BACKENDS:
             raise ConfigError(f"backend: expected one of {', '.join(BACKENDS)}, found {backend!r}")
@@ -530,7 +534,8 @@ class Run:
         return {t.name: t.with_notes() for t in self.analysis_tables(seed)}
 
     def summary(self, by: Sequence[str] = ("planner", "scene", "schedule")) -> pl.DataFrame:
-        """Success per group (default: planner, scene, schedule): ``episodes``, ``success``,
+        """Success per group (default: planner, scene, schedule; episodes run with ``--schedules auto``
+        are grouped apart, by chosen schedule, as ``auto: parallel`` etc.): ``episodes``, ``success``,
         ``success_rate`` with its Wilson 95 % interval (``ci_lo``, ``ci_hi``), ``plan_invalid`` and
         the mean ``makespan_s`` of the successful episodes. ``by`` may name any column of
         :attr:`records`, e.g. ``("config.gates.tilt_max_deg", "schedule")``."""
@@ -540,6 +545,11 @@ class Run:
 
         df = self.records
         by = list(by)
+        auto = pl.col("schedule_choice.requested").is_not_null()
+        if "schedule" in by and df.filter(auto).height:
+            # episodes run with --schedules auto: their own groups, by chosen schedule ("auto: parallel")
+            df = df.with_columns(pl.when(auto).then(pl.lit("auto: ") + pl.col("schedule"))
+                                 .otherwise(pl.col("schedule")).alias("schedule"))
         missing = [c for c in by if c not in df.columns]
         if missing:
             raise ConfigError(f"summary(by=...): no column(s) {missing} in the records; expected names from "

@@ -121,14 +121,17 @@ class PlanRequest:
 
     scene: str
     schedule: str
-    """``sequential`` or ``parallel``: fixed by the experiment, the plan must follow it."""
+    """``sequential`` or ``parallel``: fixed by the experiment, the plan must follow it; or ``auto``:
+    the planner chooses (the prompt states the goal and both admissible structures, the schema
+    admits both), and the schedule is read from the plan (:mod:`guidefetch.schedule_choice`)."""
     seed: int
     messages: tuple[Mapping[str, str], ...]
     """Chat messages (``{"role", "content"}``), exactly what an LLM is sent: the system message and
     the schedule-conditioned user prompt, then on a re-ask each rejected answer and its feedback."""
     registry: RegistryView
     schema: Mapping[str, Any]
-    """The plan JSON schema of this scene and schedule (``guidefetch.llm.schema.plan_json_schema``)."""
+    """The plan JSON schema of this scene and schedule (``guidefetch.llm.schema.plan_json_schema``;
+    for ``auto`` the union of both schedules')."""
     template_id: str
     """Instruction wording: ``t0``..``t3`` (rotated templates, ``seed % 4``) or ``p0``.. (held out)."""
     instruction: str
@@ -220,13 +223,21 @@ class FunctionPlanner(Planner):
 
 
 class ScriptedPlanner(Planner):
-    """The scripted reference plan of the scene and schedule (``_core.scripted_plan_json``)."""
+    """The scripted reference plan of the scene and schedule (``_core.scripted_plan_json``). For
+    ``auto``, the scripted plan of the schedule of smaller estimated makespan under the default
+    controller and gates (:func:`guidefetch.schedule_choice.scripted_auto_plan`; inside an
+    experiment, the run's own controller and gates decide)."""
 
     label = SCRIPTED
 
     def __call__(self, request: PlanRequest) -> str:
         from guidefetch import _core
+        from guidefetch.vocab import AUTO
 
+        if request.schedule == AUTO:
+            from guidefetch.schedule_choice import scripted_auto_plan
+
+            return scripted_auto_plan(request.scene)[0]
         return _core.scripted_plan_json(request.scene, request.schedule)
 
 
@@ -336,7 +347,7 @@ def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templat
     clients' ``deadline_s``): a call still running at the deadline is abandoned and the episode is
     plan-invalid, its attempt an ``error`` with the rule ``plan.deadline``."""
     from guidefetch import _core
-    from guidefetch.llm.online import attempt_record, canonical_json, scripted_reference, validate_text
+    from guidefetch.llm.online import attempt_record, auto_choice, canonical_json, scripted_reference, validate_for
     from guidefetch.llm.prompts import build_prompt, reask_message
     from guidefetch.llm.schema import plan_json_schema
     from guidefetch.llm.templates import PARAPHRASES
@@ -352,6 +363,7 @@ def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templat
     verdict: dict | None = None
     last_raw: str | None = None
     feedback: list[dict] = []
+    nearest: str | None = None      # auto: the schedule read from the last answer
     for k in range(1, planner.max_attempts + 1):
         req = PlanRequest(scene=scene, schedule=schedule, seed=seed, messages=tuple(dict(m) for m in messages),
                           registry=view, schema=copy.deepcopy(schema), template_id=prompt.template_id,
@@ -366,7 +378,8 @@ def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templat
             feedback = [late]
             break
         last_raw = text
-        v = validate_text(text, scene, schedule)
+        v = validate_for(text, scene, schedule)
+        nearest = v["schedule"]
         attempts.append(attempt_record(text, latency, None, None, None, "accepted" if v["accepted"] else "rejected",
                                  v["errors"]))
         if v["accepted"]:
@@ -377,14 +390,16 @@ def plan_episode(planner: Planner, scene: str, seed: int, schedule: str, templat
     llm = {"model": planner.label, "endpoint": f"planner://{planner.label}", "client": "planner",
            "prompt": prompt.text, "prompt_sha256": prompt.sha256, "template_id": prompt.template_id,
            "attempts": attempts, "fallback": False, "replay": False}
+    choice = auto_choice(schedule, nearest)
     if verdict is None:
         return PlanOutcome(False, last_raw, None, feedback, None, "", llm=llm, agreement_with_scripted=False,
-                           plan_s=time.monotonic() - started)
+                           plan_s=time.monotonic() - started, schedule_choice=choice)
     normalized = verdict["plan"]
-    compiled = _core.compile_plan(canonical_json(normalized), schedule)
+    run_schedule = verdict["schedule"]
+    compiled = _core.compile_plan(canonical_json(normalized), run_schedule)
     return PlanOutcome(True, last_raw, normalized, [], verdict.get("levels"), compiled, llm=llm,
-                       agreement_with_scripted=canonical_json(normalized) == scripted_reference(scene, schedule),
-                       plan_s=time.monotonic() - started)
+                       agreement_with_scripted=canonical_json(normalized) == scripted_reference(scene, run_schedule),
+                       plan_s=time.monotonic() - started, schedule_choice=choice)
 
 
 def plan_episodes(episodes: Sequence[Any], planner: Planner, templates: str = "rotated",

@@ -3,7 +3,9 @@
 Every plan source (the scripted reference, the LLM, a custom planner of the Python API) ends in a
 ``PlanOutcome``: the text as answered, the parser's and validator's verdict, the compiled plan the
 executor runs (``""`` when there is none) and, for online and custom plans, the record's ``llm``
-section. The runner writes :meth:`PlanOutcome.plan_record` into the record unchanged.
+section. The runner writes :meth:`PlanOutcome.plan_record` into the record unchanged. A plan for
+the schedule ``auto`` (:mod:`guidefetch.schedule_choice`) also holds the schedule read from it
+(``schedule_choice``), which the episode is compiled and simulated with.
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import time
 from dataclasses import dataclass, field
 
 from guidefetch import _core
-from guidefetch.vocab import Gate
+from guidefetch.vocab import AUTO, Gate
 
 __all__ = ["MAX_TEXT_BYTES", "PlanOutcome", "attempt_texts", "capped_text", "validated_plan"]
 
@@ -59,6 +61,13 @@ class PlanOutcome:
     seed: int | None = None
     schedule: str | None = None
     provenance: str | None = None
+    # an ``auto`` request's choice: {"requested": "auto", "chosen"}, completed by the runner with the
+    # scripted reference's "reference" and "estimated_makespan_s" (schedule_choice.complete_choice)
+    schedule_choice: dict | None = None
+
+    def schedule_for(self, requested: str) -> str:
+        """The schedule this plan runs under: the chosen one for an ``auto`` request, else ``requested``."""
+        return str(self.schedule_choice["chosen"]) if self.schedule_choice is not None else requested
 
     @property
     def validation(self) -> dict:
@@ -115,12 +124,25 @@ class PlanOutcome:
                 "schedule": self.schedule, "provenance": self.provenance, "accepted": self.accepted,
                 "first_failed_gate": self.first_failed_gate, "raw": self.raw, "normalized": self.normalized,
                 "validation": self.validation, "levels": self.levels, "notes": self.notes,
-                "agreement_with_scripted": self.agreement_with_scripted, "plan_s": self.plan_s, "llm": self.llm}
+                "agreement_with_scripted": self.agreement_with_scripted, "plan_s": self.plan_s, "llm": self.llm} \
+            | ({"schedule_choice": self.schedule_choice} if self.schedule_choice is not None else {})
 
 
 def validated_plan(raw: str, scene: str, schedule: str) -> PlanOutcome:
-    """Parse → normalize → validate → compile, the same path for every plan source."""
+    """Parse → normalize → validate → compile, the same path for every plan source. ``schedule``
+    ``auto``: validated under both schedules, the one it is accepted under is chosen
+    (:func:`guidefetch.schedule_choice.validate_auto`; ``schedule_choice`` holds it)."""
     t0 = time.perf_counter()
+    if schedule == AUTO:
+        from guidefetch.schedule_choice import choice_of, choose
+
+        chosen, va = choose(raw, scene)
+        out = PlanOutcome(va["accepted"], raw, va.get("plan") if va["accepted"] else None, va.get("errors", []),
+                          va.get("levels") if va["accepted"] else None,
+                          _core.compile_plan(json.dumps(va["plan"]), chosen) if va["accepted"] else "",
+                          notes=list(va.get("notes", [])), schedule_choice=choice_of(chosen))
+        out.plan_s = time.perf_counter() - t0
+        return out
     v = json.loads(_core.validate_plan(raw, scene, schedule))
     compiled = ""
     if v["accepted"]:

@@ -11,7 +11,10 @@ one to its Rust source.
   ``Gate.HOLD_TILT == "hold.tilt"``; its order is the core's.
 - :class:`Skill`: the schema's skills (``_core.SKILLS``), a :class:`enum.StrEnum`.
 - :data:`SCENES`: the built-in (paper) scenes (``_core.scenes()``); :data:`SCHEDULES` and
-  :data:`PROVENANCES`: the paper's two schedules and two plan sources, named here once.
+  :data:`PROVENANCES`: the paper's two schedules and two plan sources, named here once;
+  :data:`AUTO` (``"auto"``): the schedule an experiment may request instead of one of
+  :data:`SCHEDULES`, left to the planner (:mod:`guidefetch.schedule_choice`), and
+  :data:`SCHEDULE_REQUESTS`: what an experiment's ``schedules`` may name.
 - :data:`SNAPSHOT_FIELDS`: snapshot column names (``_core.SNAPSHOT_FIELDS``); :class:`Field` maps
   each to its column index (vector fields such as ``object_x..z`` by their first component too,
   e.g. ``Field.OBJECT``).
@@ -39,6 +42,8 @@ SNAPSHOT_FIELDS: tuple[str, ...] = tuple(_core.SNAPSHOT_FIELDS)
 NFIELD: int = len(SNAPSHOT_FIELDS)
 SCENES: tuple[str, ...] = tuple(_core.scenes())
 SCHEDULES: tuple[str, ...] = ("sequential", "parallel")
+AUTO: str = "auto"
+SCHEDULE_REQUESTS: tuple[str, ...] = (*SCHEDULES, AUTO)
 PROVENANCES: tuple[str, ...] = ("scripted", "online")
 
 
@@ -57,4 +62,5 @@ Field.__doc__ = ("Snapshot column indices (``guidefetch._core.SNAPSHOT_FIELDS``)
                  "``object_x``'s column, ``OBJECT_Q`` is ``object_qw``'s.")
 
 __all__ = ["Mode", "Gate", "Skill", "SKILLS", "ROUTES", "ROUTE", "NROUTE", "ROBOTS", "SNAPSHOT_FIELDS", "NFIELD",
-           "Field", "SCENES", "SCHEDULES", "PROVENANCES"]
+           "Field", "SCENES", "SCHEDULES", "AUTO", "SCHEDULE_REQUESTS",
+           "PROVENANCES"]

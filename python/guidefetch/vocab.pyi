@@ -78,5 +78,7 @@ SNAPSHOT_FIELDS: tuple[str, ...]
 NFIELD: int
 SCENES: tuple[str, ...]
 SCHEDULES: tuple[str, ...]
+AUTO: str
+SCHEDULE_REQUESTS: tuple[str, ...]
 PROVENANCES: tuple[str, ...]
-__all__ = ['Mode', 'Gate', 'Skill', 'SKILLS', 'ROUTES', 'ROUTE', 'NROUTE', 'ROBOTS', 'SNAPSHOT_FIELDS', 'NFIELD', 'Field', 'SCENES', 'SCHEDULES', 'PROVENANCES']
+__all__ = ['Mode', 'Gate', 'Skill', 'SKILLS', 'ROUTES', 'ROUTE', 'NROUTE', 'ROBOTS', 'SNAPSHOT_FIELDS', 'NFIELD', 'Field', 'SCENES', 'SCHEDULES', 'AUTO', 'SCHEDULE_REQUESTS', 'PROVENANCES']

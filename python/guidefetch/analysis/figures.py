@@ -541,10 +541,16 @@ def outcome_stills(records: list[dict], out_dir: Path, size: tuple[int, int] = (
 def all_figures(df: pl.DataFrame, out_dir: Path, records: list[dict] | None = None,
                 episodes: list[str] | None = None, stills: bool = True) -> list[Path]:
     """Every figure the records (and scene geometry) suffice for; with ``records`` (the raw run
-    records) also the timelines, hold traces and, with ``stills``, the outcome stills."""
-    paths = makespan_pairs(df, out_dir) + failure_bars(df, out_dir) + layouts(df, out_dir)
+    records) also the timelines, hold traces and, with ``stills``, the outcome stills. The
+    per-schedule figures show the episodes of a fixed schedule; those run with ``--schedules auto``
+    are in the tables (and in the hold-trace figures, which take every traced record)."""
+    from guidefetch.analysis.load import fixed_schedule_episodes
+
+    df = fixed_schedule_episodes(df)
+    fixed = [r for r in records or [] if r.get("schedule_choice") is None]
+    paths = (makespan_pairs(df, out_dir) + failure_bars(df, out_dir) + layouts(df, out_dir)) if df.height else []
     if records:
-        paths += timelines(records, out_dir) + hold_traces(records, out_dir, episodes)
-        if stills:
-            paths += outcome_stills(records, out_dir)
+        paths += (timelines(fixed, out_dir) if fixed else []) + hold_traces(records, out_dir, episodes)
+        if stills and fixed:
+            paths += outcome_stills(fixed, out_dir)
     return paths

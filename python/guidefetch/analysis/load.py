@@ -16,8 +16,13 @@ A line that is not a valid record raises :class:`~guidefetch.errors.RecordError`
 file and line. The one exception is a *torn last line* (the file's final line, without its
 newline, that does not parse: the runner crashed while writing it); it is skipped with a
 :class:`TornRecordWarning` and listed in :attr:`LoadResult.skipped`, never silently.
-Two episodes with the same key ``(scene, seed, planner, schedule)`` and online condition anywhere in
-the loaded runs are an error: a run must never be counted twice.
+Two episodes with the same key ``(scene, seed, planner, schedule)``, online condition and requested
+schedule anywhere in the loaded runs are an error: a run must never be counted twice.
+
+An episode run with ``--schedules auto`` has ``schedule`` = the schedule it chose and
+``schedule_choice.requested`` = ``"auto"`` (null for the episodes of a fixed schedule), with
+``schedule_choice.chosen``, ``.reference`` and ``.estimated_makespan_s.<schedule>``;
+:func:`fixed_schedule_episodes` and :func:`auto_episodes` split a frame by it.
 """
 from __future__ import annotations
 
@@ -35,6 +40,9 @@ from guidefetch.runner.store import TornRecordWarning, read_json_lines  # noqa: 
 
 RECORDS_FILE = "records.jsonl"
 KEY = ("scene", "seed", "provenance", "schedule")
+#: the column that tells an episode run with ``--schedules auto`` (``"auto"``) from one of a fixed
+#: schedule (null)
+REQUESTED = "schedule_choice.requested"
 
 # record segment names, in the executor's route enumeration order
 ROUTES = vocab.ROUTES
@@ -83,6 +91,11 @@ _V1: list[tuple[str, pl.DataType | type[pl.DataType], bool]] = [
     ("paths_m.fetcher", pl.Float64, False),
     ("paths_m.total", pl.Float64, False),
     *[(f"segments_m.{r}", pl.Float64, True) for r in ROUTES],
+    # --schedules auto (null for an episode of a fixed schedule; guidefetch.schedule_choice)
+    ("schedule_choice.requested", pl.Utf8, True),
+    ("schedule_choice.chosen", pl.Utf8, True),
+    ("schedule_choice.reference", pl.Utf8, True),
+    *[(f"schedule_choice.estimated_makespan_s.{s}", pl.Float64, True) for s in SCHEDULE_ORDER],
     ("timings.wall_s", pl.Float64, False),
     ("timings.plan_s", pl.Float64, False),
     ("code_version", pl.Utf8, False),
@@ -254,6 +267,8 @@ def _extract_v1(rec: dict, where: str) -> dict:
             value = rec["segments_m"].get(col[len("segments_m."):])
         elif col.startswith("lift.") and rec["lift"] is None:
             value = None  # no lift measurement (plan-invalid or failed before grasp)
+        elif col.startswith("schedule_choice.") and rec.get("schedule_choice") is None:
+            value = None  # a fixed schedule: no choice
         else:
             value = _get(rec, tuple(col.split(".")))
         if value is _MISSING:
@@ -273,6 +288,9 @@ def _extract_v1(rec: dict, where: str) -> dict:
         raise bad(f"field 'provenance': expected one of {list(PROVENANCE_ORDER)}, found {out['provenance']!r}")
     if out["schedule"] not in SCHEDULE_ORDER:
         raise bad(f"field 'schedule': expected one of {list(SCHEDULE_ORDER)}, found {out['schedule']!r}")
+    if out["schedule_choice.requested"] is not None and out["schedule_choice.chosen"] != out["schedule"]:
+        raise bad(f"field 'schedule_choice.chosen': expected the record's schedule {out['schedule']!r}, "
+                  f"found {out['schedule_choice.chosen']!r}")
     if out["success"] and out["makespan_s"] is None:
         raise bad("a successful episode must have a makespan_s, found null")
     if out["success"] and out["first_failed_gate"] is not None:
@@ -344,11 +362,12 @@ def load_runs(paths: list[str | Path] | str | Path) -> LoadResult:
     # one record per episode, plan source and online condition: runs of several planners, or of one
     # episode set under two protocols (or wordings), load together, and the tables keep them apart
     # (tables.all_tables)
-    cond = [pl.col("llm.protocol").fill_null(""), pl.col("llm.templates").fill_null("")]
+    cond = [pl.col("llm.protocol").fill_null(""), pl.col("llm.templates").fill_null(""),
+            pl.col(REQUESTED).fill_null("")]
     keys = [*KEY, "planner"]
     dup = (
-        frame.with_columns(cond[0].alias("_protocol"), cond[1].alias("_templates"))
-        .group_by([*keys, "_protocol", "_templates"])
+        frame.with_columns(cond[0].alias("_protocol"), cond[1].alias("_templates"), cond[2].alias("_requested"))
+        .group_by([*keys, "_protocol", "_templates", "_requested"])
         .agg(pl.len().alias("n"), (pl.col("source") + ":" + pl.col("line").cast(pl.Utf8)).alias("at"))
         .filter(pl.col("n") > 1)
         .sort(keys)
@@ -358,8 +377,22 @@ def load_runs(paths: list[str | Path] | str | Path) -> LoadResult:
         key = ", ".join(f"{k}={first[k]!r}" for k in keys)
         msg = (f"duplicate episode key ({key}) at {' and '.join(first['at'])}"
                f"{f' (and {dup.height - 1} more duplicated keys)' if dup.height > 1 else ''}; "
-               "each (scene, seed, provenance, schedule) may appear once per plan source (planner) and "
-               "online condition (protocol, templates) across the loaded runs")
+               "each (scene, seed, provenance, schedule) may appear once per plan source (planner), "
+               "online condition (protocol, templates) and requested schedule (fixed or auto) across the "
+               "loaded runs")
         raise RecordError(msg, [{"rule": "record.duplicate_key", "message": msg}])
-    return LoadResult(frame=frame.sort(["scene", "seed", "provenance", "schedule"]),
-                      sources=sources, skipped=skipped, raw=raw)
+    if frame.get_column(REQUESTED).is_not_null().any():     # auto episodes after the fixed ones of a key
+        frame = frame.sort(["scene", "seed", "provenance", "schedule", REQUESTED], nulls_last=True)
+    else:
+        frame = frame.sort(["scene", "seed", "provenance", "schedule"])
+    return LoadResult(frame=frame, sources=sources, skipped=skipped, raw=raw)
+
+
+def fixed_schedule_episodes(df: pl.DataFrame) -> pl.DataFrame:
+    """The episodes of a fixed schedule (sequential or parallel, as the experiment requested)."""
+    return df.filter(pl.col(REQUESTED).is_null())
+
+
+def auto_episodes(df: pl.DataFrame) -> pl.DataFrame:
+    """The episodes run with the schedule ``auto`` (their ``schedule`` is the chosen one)."""
+    return df.filter(pl.col(REQUESTED).is_not_null())

@@ -23,6 +23,11 @@ Definitions (the paper's, made precise where it leaves a choice):
   plan source and, per schedule, once per (scene, seed) *case* — the paper's view — but only when
   every plan source exists for every case and they agree on success in all of them; otherwise the
   case row says how many cases differ and gives no rate.
+- **Table 1** schedule-choice agreement (only when episodes ran with ``--schedules auto``): per
+  plan source, the auto episodes whose plan was accepted and chose the scripted reference's schedule
+  (smaller estimated makespan, :mod:`guidefetch.schedule_choice`), over all auto episodes. Auto
+  episodes are in no other row or table but **schedule_choice** (makespans by chosen schedule);
+  every other table is computed from the episodes of a fixed schedule.
 - **Table 2** (one per plan source, ``table2_makespan_<source>``): *pairs* are (scene, seed) with
   both schedules successful within that plan source (common successes). Makespans and distances
   are means over those pairs; distance is ``paths_m.total`` (all active robots). Ratio = mean
@@ -174,11 +179,44 @@ def condition_label(source: str, protocol: str | None, templates: str | None) ->
     return f"{source} ({protocol}, {templates})"
 
 
-def table1(df: pl.DataFrame, success_frame: pl.DataFrame | None = None) -> Table:
+def _conditions(frame: pl.DataFrame) -> list[tuple]:
+    return frame.select("llm.protocol", "llm.templates").unique().sort(
+        "llm.protocol", "llm.templates", nulls_last=True).rows()
+
+
+def choice_agreement_rows(auto: pl.DataFrame) -> list[dict]:
+    """Table 1's "Schedule-choice agreement" rows: per plan source (and online condition), the
+    episodes run with ``--schedules auto`` whose plan was accepted and chose the scripted
+    reference's schedule (``schedule_choice.chosen == schedule_choice.reference``), over all of
+    them (plan-invalid ones count as not agreeing)."""
+    rows = []
+    for source in plan_sources_of(auto):
+        g = auto.filter(pl.col(SOURCE) == source)
+        for protocol, templates in _conditions(g):
+            cond = g.filter(pl.col("llm.protocol").eq_missing(protocol) & pl.col("llm.templates").eq_missing(templates))
+            agree = cond.filter(pl.col("plan.validation.accepted")
+                                & (pl.col("schedule_choice.chosen") == pl.col("schedule_choice.reference")))
+            rows.append({"evaluation": "Schedule-choice agreement",
+                         "provenance": condition_label(source, protocol, templates), "scope": "auto episodes",
+                         "plan_invalid": int((cond.get_column("first_failed_gate") == PLAN_INVALID_GATE).sum()),
+                         **_wilson_cols(agree.height, cond.height)})
+    return rows
+
+
+CHOICE_NOTE = ("Schedule-choice agreement: episodes run with --schedules auto (the prompt states the goal, the "
+               "planner chooses the schedule, read from its plan by the validator) whose plan was accepted and "
+               "chose the scripted reference's schedule, the one of smaller estimated makespan from the "
+               "registered route lengths (guidefetch.schedule_choice); plan-invalid auto episodes count as not "
+               "agreeing. Auto episodes are in no other row; the schedule_choice table gives their makespans by "
+               "chosen schedule.")
+
+
+def table1(df: pl.DataFrame, success_frame: pl.DataFrame | None = None, auto: pl.DataFrame | None = None) -> Table:
     """Normalized-plan agreement and operational success with Wilson 95 % intervals, per plan
     source. The planning rows come from ``df`` (one pair per non-scripted plan source and online
     condition), the success rows from ``success_frame`` (default ``df``; it must hold one online
-    condition per plan source)."""
+    condition per plan source); with ``auto`` (episodes run with ``--schedules auto``, not in
+    ``df``) a last "Schedule-choice agreement" row per plan source (:func:`choice_agreement_rows`)."""
     rows: list[dict] = []
     scripted = df.filter(pl.col(SOURCE) == "scripted")
     for source in plan_sources_of(df):
@@ -231,6 +269,8 @@ def table1(df: pl.DataFrame, success_frame: pl.DataFrame | None = None) -> Table
             else:
                 rows.append(base | {"k": None, "n": n_cases, "rate": math.nan, "ci_lo": math.nan,
                                     "ci_hi": math.nan, "cases_differ": differ})
+    if auto is not None and auto.height:
+        rows += choice_agreement_rows(auto)
     frame = pl.DataFrame(rows, schema={"evaluation": pl.Utf8, "provenance": pl.Utf8, "scope": pl.Utf8,
                                        "k": pl.Int64, "n": pl.Int64, "rate": pl.Float64, "ci_lo": pl.Float64,
                                        "ci_hi": pl.Float64, "plan_invalid": pl.Int64, "cases_differ": pl.Int64})
@@ -240,6 +280,9 @@ def table1(df: pl.DataFrame, success_frame: pl.DataFrame | None = None) -> Table
             result = f"{r['k']}/{r['n']} matched"
         elif r["scope"] == "plans":
             result = f"{r['k']}/{r['n']} valid on the first request"
+        elif r["scope"] == "auto episodes":
+            result = (f"{r['k']}/{r['n']} chose the reference schedule ({fpct(r['rate'])}; "
+                      f"95% CI [{100 * r['ci_lo']:.1f}, {100 * r['ci_hi']:.1f}])")
         elif r["k"] is None:
             result = f"not collapsed: {r['cases_differ']} of {r['n']} cases differ between provenances"
         else:
@@ -247,8 +290,72 @@ def table1(df: pl.DataFrame, success_frame: pl.DataFrame | None = None) -> Table
         disp.append({"Evaluation": r["evaluation"], "Provenance": r["provenance"],
                      "Scope": f"{r['n']} {r['scope']}", "Result": result,
                      "Plan-invalid": str(r["plan_invalid"])})
+    notes = [CHOICE_NOTE] if auto is not None and auto.height else []
     return Table("table1_success", "Normalized-plan agreement and operational success (Wilson 95% CI; "
-                 "failures and plan-invalid episodes in every denominator).", frame, pl.DataFrame(disp))
+                 "failures and plan-invalid episodes in every denominator).", frame, pl.DataFrame(disp), notes)
+
+
+# ---------------------------------------------------------------- schedule choice (--schedules auto)
+
+CHOICES = (*SCHEDULE_ORDER, "plan-invalid")
+
+
+def schedule_choice_table(auto: pl.DataFrame) -> Table:
+    """Episodes run with ``--schedules auto`` per plan source, scene and chosen schedule (a
+    plan-invalid episode chose none): how many chose the scripted reference's schedule, success
+    with its Wilson interval, the makespan of the successful ones and the estimated makespan of the
+    chosen schedule (:mod:`guidefetch.schedule_choice`)."""
+    chosen = (pl.when(pl.col("plan.validation.accepted")).then(pl.col("schedule_choice.chosen"))
+              .otherwise(pl.lit("plan-invalid")))
+    est = pl.when(pl.col("schedule_choice.chosen") == "sequential").then(
+        pl.col("schedule_choice.estimated_makespan_s.sequential")).otherwise(
+        pl.col("schedule_choice.estimated_makespan_s.parallel"))
+    a = auto.with_columns(chosen.alias("_chosen"), est.alias("_est"))
+    rows = []
+    for source in plan_sources_of(a):
+        g = a.filter(pl.col(SOURCE) == source)
+        for scene in [*scenes_of(g), ALL]:
+            sg = g if scene == ALL else g.filter(pl.col("scene") == scene)
+            for ch in CHOICES:
+                c = sg.filter(pl.col("_chosen") == ch)
+                if not c.height:
+                    continue
+                ok = c.filter(pl.col("success")).get_column("makespan_s").drop_nulls()
+                w = _wilson_cols(int(c.get_column("success").sum()), c.height)
+                e = c.get_column("_est") if ch != "plan-invalid" else pl.Series([], dtype=pl.Float64)
+                rows.append({
+                    "provenance": source, "scene": scene, "chosen": ch, "episodes": c.height,
+                    "reference": ",".join(sorted(set(c.get_column("schedule_choice.reference").drop_nulls()
+                                                     .to_list()))),
+                    "chose_reference": int(((c.get_column("_chosen") == c.get_column("schedule_choice.reference"))
+                                            .fill_null(False)).sum()),
+                    "success": w["k"], "success_rate": w["rate"], "ci_lo": w["ci_lo"], "ci_hi": w["ci_hi"],
+                    "makespan_n": ok.len(),
+                    "makespan_s": float(cast(float, ok.mean())) if ok.len() else math.nan,
+                    "makespan_sd_s": float(cast(float, ok.std())) if ok.len() > 1 else math.nan,
+                    "estimated_makespan_s": float(cast(float, e.mean())) if e.len() else math.nan,
+                })
+    schema = {"provenance": pl.Utf8, "scene": pl.Utf8, "chosen": pl.Utf8, "episodes": pl.Int64, "reference": pl.Utf8,
+              "chose_reference": pl.Int64, "success": pl.Int64, "success_rate": pl.Float64, "ci_lo": pl.Float64,
+              "ci_hi": pl.Float64, "makespan_n": pl.Int64, "makespan_s": pl.Float64, "makespan_sd_s": pl.Float64,
+              "estimated_makespan_s": pl.Float64}
+    frame = pl.DataFrame(rows, schema=schema)
+    disp = pl.DataFrame([{
+        "Provenance": r["provenance"], "Scene": r["scene"], "Chosen": r["chosen"], "Episodes": str(r["episodes"]),
+        "Reference": r["reference"], "Chose reference": f"{r['chose_reference']}/{r['episodes']}",
+        "Success": fsuccess(r["success"], r["episodes"], r["ci_lo"], r["ci_hi"]),
+        "Makespan [s]": ("—" if r["makespan_n"] == 0 else
+                         f"{fnum(r['makespan_s'])} ± {fnum(r['makespan_sd_s'], 3)} (n={r['makespan_n']})"),
+        "Estimated [s]": fnum(r["estimated_makespan_s"]),
+    } for r in frame.iter_rows(named=True)], schema={h: pl.Utf8 for h in (
+        "Provenance", "Scene", "Chosen", "Episodes", "Reference", "Chose reference", "Success", "Makespan [s]",
+        "Estimated [s]")})
+    notes = ["Episodes run with --schedules auto, by the schedule their plan chose (plan-invalid: none was "
+             "accepted). Reference: the scripted reference's choice, the schedule of smaller estimated makespan "
+             "(guidefetch.schedule_choice). Makespan: mean ± sample SD over the successful episodes; Estimated: "
+             "the mean estimate of the chosen schedule, an input of the choice, not a fit to the simulation."]
+    return Table("schedule_choice", "Schedule chosen by the planner (--schedules auto): agreement with the "
+                 "reference choice, success and makespan by chosen schedule.", frame, disp, notes)
 
 
 # ---------------------------------------------------------------- Table 2
@@ -615,8 +722,14 @@ def all_tables(df: pl.DataFrame, *, seed: int = DEFAULT_SEED) -> list[Table]:
     (runs of one episode set under two protocols, say), Table 1's planning rows show each condition
     and every other row and table one of them (``primary_frame``: the paper's when present; Table
     1's notes name it)."""
-    full, df = df, primary_frame(df)
-    t1 = table1(full, success_frame=df)
+    from guidefetch.analysis.load import auto_episodes, fixed_schedule_episodes
+
+    auto = primary_frame(auto_episodes(df))      # --schedules auto: Table 1's choice rows, schedule_choice
+    full = fixed_schedule_episodes(df)           # every other row and table: the fixed schedules
+    df = primary_frame(full)
+    t1 = table1(full, success_frame=df, auto=auto)
+    if not full.height:
+        return [t1, schedule_choice_table(auto)]
     for source, conds in source_conditions(full).items():
         if len(conds) > 1:
             p, t = conds[0]
@@ -638,4 +751,6 @@ def all_tables(df: pl.DataFrame, *, seed: int = DEFAULT_SEED) -> list[Table]:
     out += [discordance(df), failure_taxonomy(df), trajectory(df), seed_spread(df)]
     if df.filter(pl.col(SOURCE) == "scripted").height:
         out.append(paper_classes(df))
+    if auto.height:
+        out.append(schedule_choice_table(auto))
     return out

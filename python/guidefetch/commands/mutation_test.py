@@ -1,6 +1,8 @@
 """``guidefetch mutation-test [--json]``: the validator mutation test of paper §5.2 — two valid
 controls and 32 single-edit mutants (10 inventory, 8 structure, 8 target, 4 capability,
-2 identity). Exit 0 only if both controls are accepted and all 32 mutants are rejected.
+2 identity), and the repair class (repair answers for three mission states, each mutant rejected
+with its expected rule id). Exit 0 only if every control is accepted, all 32 mutants are rejected
+and every repair mutant is killed by its expected rule.
 """
 from __future__ import annotations
 
@@ -20,7 +22,9 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     report = json.loads(_core.mutation_test())
     s = report["summary"]
-    ok = s["controls_accepted"] == len(report["controls"]) and s["rejected"] == s["mutants"]
+    rep = report["repair"]
+    ok = (s["controls_accepted"] == len(report["controls"]) and s["rejected"] == s["mutants"]
+          and all(c["accepted"] for c in rep["controls"]) and all(m["killed"] for m in rep["mutants"]))
     if args.json:
         print(json.dumps(report))
     else:
@@ -32,4 +36,14 @@ def run(args: argparse.Namespace) -> int:
         cats = ", ".join(f"{k} {v['rejected']}/{v['total']}" for k, v in s["by_category"].items())
         print(f"controls accepted {s['controls_accepted']}/{len(report['controls'])}; "
               f"mutants rejected {s['rejected']}/{s['mutants']} ({cats})")
+        for c in rep["controls"]:
+            print(f"repair control {c['state']:<24} {'accepted' if c['accepted'] else 'REJECTED'}")
+        for m in rep["mutants"]:
+            verdict = "killed" if m["killed"] else "NOT KILLED"
+            print(f"{m['id']:<36} {verdict:<10} expected {m['expected_rule']:<26} fired {', '.join(m['rules']) or '-'}"
+                  f"  ({m['edit']})")
+        accepted = sum(c['accepted'] for c in rep['controls'])
+        print(f"repair class: controls accepted {accepted}/{len(rep['controls'])}; "
+              f"mutants killed with their expected rule {sum(m['killed'] for m in rep['mutants'])}/"
+              f"{len(rep['mutants'])}")
     return 0 if ok else 1

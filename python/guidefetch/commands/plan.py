@@ -9,6 +9,11 @@ replay) and prints the raw response, the normalized plan, the validation result 
 "llm" record. With no endpoint configured (flag or ``GUIDEFETCH_LLM_ENDPOINT``) it runs the
 embedded SmolLM2 model through llama-cpp-python.
 
+``--schedule auto``: the planner chooses the schedule (``guidefetch.schedule_choice``); the
+scripted reference prints the plan of the schedule of smaller estimated makespan (default
+controller and gates), and an online plan's output holds ``schedule_choice`` (its ``chosen``
+schedule, the ``reference`` choice and the estimates).
+
 Exit codes: 0 when a record was produced — also when the plan is invalid or every request failed
 (``accepted`` false, ``first_failed_gate`` "plan.invalid", the attempts say why); with
 ``--require-valid`` an invalid plan exits 1 (the record is still printed). 1 when no record could
@@ -19,7 +24,7 @@ from __future__ import annotations
 import json
 import sys
 
-from guidefetch import SCHEDULES
+from guidefetch.vocab import SCHEDULE_REQUESTS
 
 
 def add_parser(subparsers) -> None:
@@ -30,7 +35,8 @@ def add_parser(subparsers) -> None:
         epilog="environment: GUIDEFETCH_LLM_ENDPOINT, GUIDEFETCH_LLM_MODEL, GUIDEFETCH_LLM_API",
     )
     p.add_argument("--scene", required=True, help="scene id (home, supermarket, hospital)")
-    p.add_argument("--schedule", required=True, choices=SCHEDULES)
+    p.add_argument("--schedule", required=True, choices=SCHEDULE_REQUESTS,
+                   help="sequential, parallel, or auto (the planner chooses)")
     p.add_argument("--scripted", action="store_true", help="print the scripted reference plan and exit")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     p.add_argument("--seed", type=int, default=0, help="episode seed; picks instruction template seed %% 4")
@@ -53,7 +59,12 @@ def add_parser(subparsers) -> None:
 def _run_scripted(args) -> int:
     from guidefetch import _core
 
-    text = _core.scripted_plan_json(args.scene, args.schedule)
+    if args.schedule == "auto":
+        from guidefetch.schedule_choice import scripted_auto_plan
+
+        text = scripted_auto_plan(args.scene)[0]
+    else:
+        text = _core.scripted_plan_json(args.scene, args.schedule)
     if args.json:
         print(text)
     else:
@@ -78,6 +89,10 @@ def _human_summary(out: dict) -> str:
         lines.append("normalized plan:")
         lines.append(json.dumps(out["normalized"], indent=2))
     lines.append(f"agreement with scripted: {out['agreement_with_scripted']}")
+    choice = out.get("schedule_choice")
+    if choice is not None:
+        est = ", ".join(f"{k} {v:.1f} s" for k, v in sorted(choice["estimated_makespan_s"].items()))
+        lines.append(f"schedule chosen: {choice['chosen']} (reference {choice['reference']}; estimated {est})")
     return "\n".join(lines)
 
 
@@ -98,6 +113,9 @@ def run(args) -> int:
         args.scene, args.seed, args.schedule, config,
         instruction=args.instruction, paraphrase=args.paraphrase,
     )
+    from guidefetch.schedule_choice import complete_choice
+
+    complete_choice(outcome, args.scene)      # auto: the reference choice (default controller and gates)
     out = outcome.to_cli_json()
     if args.json:
         print(json.dumps(out))

@@ -23,7 +23,9 @@ def add_parser(sub) -> None:
                         "to the registry's \"layout\" entry); repeatable")
     p.add_argument("--seeds", default="30", help="count (30), range (3-7) or list (1,4,9)")
     p.add_argument("--provenance", default="scripted", help="scripted, online or scripted,online")
-    p.add_argument("--schedules", default="sequential,parallel")
+    p.add_argument("--schedules", default="sequential,parallel",
+                   help="sequential, parallel and/or auto (the planner chooses; the scripted plans by the "
+                        "estimated makespan: guidefetch.schedule_choice)")
     p.add_argument("--out", required=True, help="run directory (runs/NAME)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     p.add_argument("--threads", type=int, default=None, help="CPU backend threads (default: all cores)")

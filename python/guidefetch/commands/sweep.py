@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--scenes", default=None, help="override the file's scenes (comma-separated)")
     p.add_argument("--seeds", default=None, help="override the file's seeds: count, range 3-7 or list 1,4,9")
     p.add_argument("--provenance", default=None, help="override the file's provenance")
-    p.add_argument("--schedules", default=None, help="override the file's schedules")
+    p.add_argument("--schedules", default=None, help="override the file's schedules (sequential, parallel, auto)")
     p.add_argument("--no-analysis", action="store_true", help="skip writing OUT/tables/")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")

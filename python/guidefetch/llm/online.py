@@ -21,7 +21,11 @@ No fallback, no replay: every call makes new requests; nothing is cached or subs
 
 ``agreement_with_scripted`` is true iff a plan was accepted and its normalized plan equals the
 normalized scripted reference of the same (scene, schedule) on canonical JSON; false otherwise
-(an invalid online plan does not agree).
+(an invalid online plan does not agree). Under the schedule ``auto`` each answer is validated
+against both schedules (:func:`validate_for`, :mod:`guidefetch.schedule_choice`): the schedule it
+is accepted under is the chosen one (the plan's ``schedule_choice``), its plan compiled for it and
+compared with that schedule's scripted plan; a rejection lists, and re-asks with, the violations
+of the schedule with fewer of them.
 """
 from __future__ import annotations
 
@@ -63,6 +67,19 @@ def validate_text(text: str, scene: str, schedule: str) -> dict:
     return verdict
 
 
+def validate_for(text: str, scene: str, schedule: str) -> dict:
+    """:func:`validate_text` under ``schedule``; under ``auto``, the verdict of
+    :func:`guidefetch.schedule_choice.validate_auto` (its ``schedule`` key: the chosen schedule, or
+    the nearer one when rejected under both)."""
+    from guidefetch.vocab import AUTO
+
+    if schedule == AUTO:
+        from guidefetch.schedule_choice import validate_auto
+
+        return validate_auto(text, scene)
+    return validate_text(text, scene, schedule) | {"schedule": schedule}
+
+
 @cache
 def scripted_reference(scene: str, schedule: str) -> str:
     """Canonical JSON of the normalized scripted reference plan (through the same validator)."""
@@ -97,6 +114,7 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
     last_raw = None
     last_errors: list[dict] = []
     modes: list[str | None] = []      # the structured-output mode of each answered attempt
+    nearest = None                    # auto: the schedule of the last answer (chosen, or nearer when rejected)
 
     for _ in range(config.max_attempts):
         try:
@@ -121,7 +139,8 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
                 break  # the same budget would cut it off again
             max_tokens = min(2 * max_tokens, config.max_tokens_limit)
             continue
-        v = validate_text(res.text, scene, schedule)
+        v = validate_for(res.text, scene, schedule)
+        nearest = v["schedule"]
         outcome = "accepted" if v["accepted"] else "rejected"
         attempts.append(attempt_record(res.text, res.latency_s, res.prompt_tokens, res.completion_tokens,
                                  res.finish_reason, outcome, res.errors + v["errors"]))
@@ -138,11 +157,12 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
     normalized = verdict["plan"] if verdict is not None else None
     compiled = ""
     agreement = False
+    run_schedule = verdict["schedule"] if verdict is not None else schedule
     if accepted:
         from guidefetch import _core
 
-        agreement = canonical_json(normalized) == scripted_reference(scene, schedule)
-        compiled = _core.compile_plan(canonical_json(normalized), schedule)
+        agreement = canonical_json(normalized) == scripted_reference(scene, run_schedule)
+        compiled = _core.compile_plan(canonical_json(normalized), run_schedule)
     llm = {"model": client.model_id, "endpoint": client.endpoint, "client": client.name,
            "prompt": prompt.text, "prompt_sha256": prompt.sha256, "template_id": prompt.template_id,
            "attempts": attempts, "fallback": False, "replay": False}
@@ -154,7 +174,20 @@ def instantiate_plan(scene: str, seed: int, schedule: str, config: ClientConfig,
         agreement_with_scripted=agreement, llm=llm, plan_s=time.monotonic() - started,
         notes=list(verdict.get("notes", [])) if verdict is not None else [],
         scene=scene, seed=seed, schedule=schedule, provenance=PROVENANCE,
+        schedule_choice=auto_choice(schedule, nearest),
     )
+
+
+def auto_choice(schedule: str, chosen: str | None) -> dict | None:
+    """The plan's ``schedule_choice`` for an ``auto`` request (None for a fixed schedule): the
+    schedule read from the last answer; with no answer at all (a transport error, a cut-off answer),
+    the first of ``SCHEDULES``."""
+    from guidefetch.schedule_choice import choice_of
+    from guidefetch.vocab import AUTO, SCHEDULES
+
+    if schedule != AUTO:
+        return None
+    return choice_of(chosen if chosen is not None else SCHEDULES[0])
 
 
 def instantiate_online_plans(episodes, client_config: ClientConfig | dict, max_workers: int | None = None,

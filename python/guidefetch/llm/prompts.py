@@ -3,7 +3,10 @@
 A prompt lists the available robots with their capability sets, the four permitted skills, the
 registered targets of the scene (from ``_core.registry_json``), the selected schedule with its
 required structure in words, and the required JSON format. The schedule is an experimental
-condition chosen before prompting; the model does not pick it. The instruction wording comes from
+condition chosen before prompting; the model does not pick it, except under the schedule ``auto``
+(:mod:`guidefetch.schedule_choice`): that prompt states the goal (finish as soon as possible),
+lists the registered route lengths, and describes both admissible structures as "Structure A" and
+"Structure B" without naming a schedule; the model picks one. The instruction wording comes from
 :mod:`guidefetch.llm.templates` (``seed % 4``), a held-out paraphrase, or free text.
 
 ``Prompt.text`` is what the run record stores as ``prompt`` and hashes into ``prompt_sha256``.
@@ -18,7 +21,7 @@ from functools import cache
 from guidefetch import vocab
 from guidefetch.errors import ConfigError, RegistryError
 from guidefetch.llm.templates import CUSTOM_TEMPLATE_ID, N_TEMPLATES, PARAPHRASES, TEMPLATES, paraphrase_id, template_id
-from guidefetch.vocab import SCHEDULES
+from guidefetch.vocab import AUTO, SCHEDULE_REQUESTS, SCHEDULES
 
 # the mission vocabulary, in the core's (paper §3) order
 SKILLS = vocab.SKILLS
@@ -39,6 +42,19 @@ STRUCTURE_IN_WORDS = {
         "station. Step 2: the fetcher moves to the pickup station. Step 3: the fetcher grasps the object. "
         "Step 4: the fetcher carries the object to the final station. The guider gets no action."
     ),
+}
+
+# the auto prompt's two admissible structures, in SCHEDULES order, named only by letter
+AUTO_STRUCTURES = tuple(zip(("A", "B"), SCHEDULES))
+AUTO_CHOICE_WORDS = ("Choose the structure that you expect to complete the whole mission (the final station "
+                     "visited and the object delivered there) in the shortest time, and give its four actions.")
+# how the auto prompt names each registered route (the robots start apart, at their own start poses)
+ROUTE_WORDS = {
+    "guider.start_final": "guider: its start to the final station",
+    "fetcher.start_final": "fetcher: its start to the final station",
+    "fetcher.final_pickup": "fetcher: final station to pickup station",
+    "fetcher.start_pickup": "fetcher: its start to the pickup station",
+    "fetcher.pickup_final": "fetcher: pickup station to final station",
 }
 
 REASK_HEADER = "Your previous answer was rejected by the plan validator:"
@@ -122,14 +138,32 @@ def instruction_for(view: SceneView, schedule: str, seed: int = 0, instruction: 
 
 
 def check_schedule(schedule: str) -> None:
-    if schedule not in SCHEDULES:
-        raise ConfigError(f"schedule: expected one of {', '.join(SCHEDULES)}, found {schedule!r}")
+    if schedule not in SCHEDULE_REQUESTS:
+        raise ConfigError(f"schedule: expected one of {', '.join(SCHEDULE_REQUESTS)}, found {schedule!r}")
+
+
+def _schedule_lines(view: SceneView, schedule: str) -> list[str]:
+    """The prompt's schedule section: the selected schedule and its structure, or for ``auto`` the
+    route lengths and both admissible structures, neutrally lettered."""
+    if schedule != AUTO:
+        return [f"Selected schedule: {schedule} (fixed by the experiment; do not change it).",
+                f"Required structure: {STRUCTURE_IN_WORDS[schedule]}"]
+    from guidefetch.schedule_choice import route_lengths_m
+
+    lengths = route_lengths_m(view.scene)
+    return ["Registered routes (path length):",
+            *[f"- {ROUTE_WORDS[r]}: {lengths[r]:.2f} m" for r in ROUTE_WORDS],
+            "",
+            "Admissible structures (exactly one of them):",
+            *[f"- Structure {letter}: {STRUCTURE_IN_WORDS[s]}" for letter, s in AUTO_STRUCTURES],
+            AUTO_CHOICE_WORDS]
 
 
 def render_user_message(view: SceneView, schedule: str, instruction: str) -> str:
     robot_lines = "\n".join(f"- {rid} ({cls}): can {', '.join(caps)}" if cls else f"- {rid}: can {', '.join(caps)}"
                             for rid, cls, caps in view.robots)
-    nsteps = 3 if schedule == "parallel" else 4
+    steps = ("1..3" if schedule == "parallel" else "1..4" if schedule == "sequential"
+             else "1..3 or 1..4, as the structure says")
     return "\n".join([
         f"Instruction: {instruction}",
         "",
@@ -143,13 +177,12 @@ def render_user_message(view: SceneView, schedule: str, instruction: str) -> str
         f"- {view.final}: final station, the shared goal",
         f"- {view.object}: the task object",
         "",
-        f"Selected schedule: {schedule} (fixed by the experiment; do not change it).",
-        f"Required structure: {STRUCTURE_IN_WORDS[schedule]}",
+        *_schedule_lines(view, schedule),
         "",
         "Required JSON format: one JSON object, no prose, no code fences:",
         '{"actions": [{"step": <integer>, "robot": "<robot id>", "skill": "<skill>", '
         '"target": "<target id>", "params": {}}, ...]}',
-        f'"step" is the integer dependency level 1..{nsteps}. Only carry has parameters: '
+        f'"step" is the integer dependency level {steps}. Only carry has parameters: '
         '"params": {"destination": "<final station id>"}; every other action has "params": {}.',
     ])
 

@@ -5,11 +5,14 @@ closed and every property required), Ollama ``format=<schema>``, and the llama.c
 embedded model. It constrains the *shape* — exactly four actions, canonical robot/skill/target ids
 as enums, integer steps within the schedule's level count, ``params.destination`` only on carry —
 while the validator (``_core.validate_plan``) still decides admissibility; a schema-shaped answer
-can be rejected (e.g. the guider assigned to grasp).
+can be rejected (e.g. the guider assigned to grasp). The schedule ``auto`` gets the union of both
+schedules' schemas: they differ only in the step range, so its steps are 1..4 (the union of 1..3
+and 1..4), and the validator decides which schedule the answer follows.
 """
 from __future__ import annotations
 
 from guidefetch.llm.prompts import SKILLS, check_schedule, scene_view
+from guidefetch.vocab import AUTO, SCHEDULES
 
 # nominal dependency levels per schedule (paper §4.1: parallel 2+1+1, sequential 1+1+1+1)
 N_LEVELS = {"parallel": 3, "sequential": 4}
@@ -34,7 +37,8 @@ def _action_schema(robots, skills, targets, steps, params) -> dict:
 def plan_json_schema(scene: str, schedule: str) -> dict:
     check_schedule(schedule)
     view = scene_view(scene)
-    steps = range(1, N_LEVELS[schedule] + 1)
+    # auto: the union of the schedules' step ranges (every other part of the schema is shared)
+    steps = range(1, max(N_LEVELS[s] for s in (SCHEDULES if schedule == AUTO else (schedule,))) + 1)
     no_params = {"type": "object", "properties": {}, "required": [], "additionalProperties": False}
     carry_params = {
         "type": "object",

@@ -8,6 +8,10 @@ the CLI selects one with ``--paraphrase K`` (recorded as ``p{K}``).
 Template ids are strings (the run record's ``template_id``): ``t0``..``t3`` for the rotated
 templates, ``p0``.. for held-out paraphrases, ``custom`` for free text given with ``--instruction``.
 
+The schedule ``auto`` (the planner chooses, :mod:`guidefetch.schedule_choice`) has its own
+wordings: they state the goal (the final station visited, the object delivered there, the mission
+finished as soon as possible) and never name a schedule or say which robot does what.
+
 Placeholders: ``{final}`` final station, ``{pickup}`` pickup station, ``{object}`` task object,
 each filled with the readable form of the registered id (``sofa_seat`` → "sofa seat").
 """
@@ -47,6 +51,16 @@ TEMPLATES: dict[str, tuple[str, ...]] = {
         "A person at the {final} needs the {object} from the {pickup}. The fetcher alone walks to the "
         "{final} first, then to the {pickup}, picks up the {object} and carries it to the {final}.",
     ),
+    "auto": (
+        "A visitor is waiting at the {final}. A robot should reach the {final}, and the {object} at the "
+        "{pickup} has to be delivered to the {final}. Finish the mission as soon as possible.",
+        "Please get the {object} from the {pickup} to the {final}, and make sure a robot visits the "
+        "{final}. Plan the team so that the whole mission ends as early as it can.",
+        "The {final} must be visited and the {object} waiting at the {pickup} brought there; choose the "
+        "plan that completes both in the shortest time.",
+        "Someone at the {final} wants the {object} that sits at the {pickup}. Have the {final} visited "
+        "and the {object} delivered to it, in the least total time.",
+    ),
 }
 
 PARAPHRASES: dict[str, tuple[str, ...]] = {
@@ -65,5 +79,12 @@ PARAPHRASES: dict[str, tuple[str, ...]] = {
         "to the {final}.",
         "I am sitting at the {final}. Let the fetch robot come by first, then go to the {pickup}, pick "
         "up the {object} and bring it back to me; the guide robot does nothing.",
+    ),
+    "auto": (
+        "Make sure a robot gets to the {final} and that the {object} from the {pickup} ends up at the "
+        "{final}, with the mission over as quickly as possible.",
+        "Goal: the {final} visited, the {object} moved from the {pickup} to the {final}. Fastest plan wins.",
+        "I am sitting at the {final}. Get a robot to me and bring me the {object} from the {pickup}, "
+        "whichever way is quickest.",
     ),
 }

@@ -43,14 +43,25 @@ def registry_ids(scene: str) -> dict[str, str]:
     return {"pickup": st["pickup"], "final": st["final"], "object": reg["objects"][0]["id"]}
 
 
-def scripted_plans(episodes: list[Episode]) -> dict[tuple, PlanOutcome]:
+def scripted_plans(episodes: list[Episode], controller: ControllerConfig | None = None,
+                   gates: dict | None = None) -> dict[tuple, PlanOutcome]:
+    """The scripted reference plans. An ``auto`` episode gets the scripted plan of the schedule of
+    smaller estimated makespan under ``controller`` and ``gates`` (the run's;
+    :mod:`guidefetch.schedule_choice`), and its schedule is read back from that plan by the
+    validator, as an online answer's is."""
+    from guidefetch.schedule_choice import complete_choice, scripted_auto_plan
+    from guidefetch.vocab import AUTO
+
     out = {}
     for e in episodes:
-        raw = _core.scripted_plan_json(e.scene, e.schedule)
+        if e.schedule == AUTO:
+            raw = scripted_auto_plan(e.scene, controller, gates)[0]
+        else:
+            raw = _core.scripted_plan_json(e.scene, e.schedule)
         p = validated_plan(raw, e.scene, e.schedule)
         if not p.accepted:   # the scripted reference must pass the same validator
             raise PlanValidationError(f"scripted plan for {e.scene}/{e.schedule} rejected", p.errors)
-        out[e.key] = p
+        out[e.key] = complete_choice(p, e.scene, controller, gates)
     return out
 
 
@@ -67,7 +78,8 @@ def online_plans(episodes: list[Episode], llm_config, progress: bool = True) -> 
 
 
 def episode_record(e: Episode, plan: PlanOutcome, result: dict | None, perturbation: dict, config: dict,
-                   backend: str, wall_s: float, version: str, alignment: dict | None = None) -> dict:
+                   backend: str, wall_s: float, version: str, alignment: dict | None = None,
+                   repairs: list[dict] | None = None) -> dict:
     """One episode's run record (``result``: the executor's, None if it never ran), checked
     against the record schema by the core, as a typed record (``_core.check_record``)."""
     plan_sec, llm_sec = plan.record_sections()      # each text once, capped (plans.MAX_TEXT_BYTES)
@@ -78,6 +90,9 @@ def episode_record(e: Episode, plan: PlanOutcome, result: dict | None, perturbat
         "llm": llm_sec, "perturbation": perturbation, "config": config,
         "timings": {"wall_s": wall_s, "plan_s": plan.plan_s}, "code_version": version,
     }
+    if plan.schedule_choice is not None:   # an auto episode: its record's schedule is the chosen one
+        rec["schedule"] = plan.schedule_choice["chosen"]
+        rec["schedule_choice"] = dict(plan.schedule_choice)
     if result is None:   # plan-invalid: never simulated, still a failure in every denominator
         rec |= {"actions": [],
                 "terminal": {k: False
@@ -95,6 +110,8 @@ def episode_record(e: Episode, plan: PlanOutcome, result: dict | None, perturbat
             rec["hold_trace"] = result["hold_trace"]
         if alignment is not None:
             rec["alignment"] = alignment
+    if repairs:                 # replanning: every repair of the episode (absent where none was asked)
+        rec["repairs"] = repairs
     return _core.check_record(rec)
 
 
@@ -115,11 +132,13 @@ def alignment_record(be: Backend, w: int) -> dict | None:
 
 @dataclasses.dataclass
 class RunGroup:
-    """One run directory of a batch: its episodes and its perturbation scale."""
+    """One run directory of a batch: its episodes, its perturbation scale and its repairs per
+    episode (``replan``, ``runner/repair.py``; 0: a failed gate ends the episode)."""
 
     episodes: list[Episode]
     out_dir: Path
     perturbation_scale: float = 1.0
+    replan: int = 0
 
 
 def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "cpu", resume: bool = False,
@@ -219,6 +238,13 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
                       "perturbation_scale": float(g.perturbation_scale), "stepping": stepping}
             if solver is not None:      # the warp backend's settings (the CPU backend solves the model's)
                 config["solver"] = solver
+            if g.replan:                # replanning on (absent: 0, the paper's protocol)
+                from guidefetch.runner.repair import ObservationNoise, check_replan
+
+                if backend != "cpu":
+                    raise ConfigError(f"{argument('replan')} {g.replan}: expected the cpu backend, which re-aligns the "
+                                      f"arm for a repair; found backend {backend!r}")
+                config |= {"replan": check_replan(g.replan), "observation": ObservationNoise().to_json()}
             from guidefetch.scenes.scene import scene_origins
 
             scenes = scene_origins(e.scene for e in episodes)
@@ -237,7 +263,8 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
             return summaries
         t_plan = time.perf_counter()
         eps = list({it.e.key: it.e for it in items}.values())
-        plans = scripted_plans([e for e in eps if e.provenance == "scripted"])
+        plans = scripted_plans([e for e in eps if e.provenance == "scripted"], controller, gates)
+        from guidefetch.schedule_choice import complete_choice
         online = [e for e in eps if e.provenance == "online"]
         recorded: set[tuple] = set()
         items_of: dict[tuple, list[_Item]] = {}       # an episode key's worlds, one per group
@@ -246,6 +273,7 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
 
         def record_if_invalid(e: Episode, plan: PlanOutcome) -> None:
             """A plan-invalid episode is finished: its records land as soon as its plan is made."""
+            complete_choice(plan, e.scene, controller, gates)   # auto: the reference choice, for its record
             if not plan.accepted and e.key not in recorded:
                 for it in items_of[e.key]:
                     it.store.append(episode_record(it.e, plan, None, it.pert, it.config, backend, 0.0, version))
@@ -258,6 +286,8 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
 
             plans |= plan_episodes(online, planner, client.templates, progress, deadline_s=client.deadline_s,
                                    on_done=record_if_invalid)
+        for e in online:     # auto: every online plan carries the scripted reference's choice
+            complete_choice(plans[e.key], e.scene, controller, gates)
         plan_s = time.perf_counter() - t_plan
         t0 = time.perf_counter()
         sim = [it for it in items if plans[it.e.key].accepted]
@@ -265,7 +295,8 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
             record_if_invalid(e, plans[e.key])
         stats = {}
         if sim:
-            stats = _simulate(sim, plans, gates, controller, backend, version, progress, backend_kw or {}, stepping)
+            stats = _simulate(sim, plans, gates, controller, backend, version, progress, backend_kw or {}, stepping,
+                              planner=planner, client=client)
         wall = time.perf_counter() - t0
         for i, s in enumerate(summaries):
             mine = [it for it in items if it.group == i]
@@ -402,18 +433,20 @@ def build_batch(eps, plans, perts, controller, gates, backend_name, backend_kw) 
     configuration, or ``None`` / a partial override."""
     if gates is None or set(gates) != set(json.loads(_core.gate_config_json())):
         gates = json.loads(_core.gate_config_json()) | (gates or {})
-    worlds = [WorldSpec(e.scene, e.schedule, p) for e, p in zip(eps, perts)]
+    schedules = [plans[e.key].schedule_for(e.schedule) for e in eps]   # an auto episode runs its chosen one
+    worlds = [WorldSpec(e.scene, sch, p) for e, sch, p in zip(eps, schedules, perts)]
     be = make_backend(backend_name, worlds, controller=controller or ControllerConfig(), **backend_kw)
     be.set_executor_config(gates)
     ids = [registry_ids(e.scene) for e in eps]
-    ex = _core.Executor([plans[e.key].compiled for e in eps], [e.schedule for e in eps],
+    ex = _core.Executor([plans[e.key].compiled for e in eps], schedules,
                         [i["pickup"] for i in ids], [i["final"] for i in ids], [i["object"] for i in ids],
                         json.dumps(gates), np.ascontiguousarray(be.route_end_xy()), be.dt_s)
     be.stabilize()
     return be, ex
 
 
-def _simulate(items, plans, gates, controller, backend_name, version, progress, backend_kw, stepping):
+def _simulate(items, plans, gates, controller, backend_name, version, progress, backend_kw, stepping,
+              planner=None, client=None):
     from tqdm import tqdm
 
     t_build = time.perf_counter()
@@ -423,6 +456,11 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
     t_loop = time.perf_counter()
     from guidefetch.sim.backends.stepping import Stepper
 
+    replan = [int(it.config.get("replan", 0)) for it in items]
+    repairs = None
+    if any(replan):
+        ex.replan = replan
+        repairs = _repairs(ex, be, items, plans, gates, planner, client)
     commands = ex.commands()
     stepper = Stepper(be, ex, stepping)
     physics0 = getattr(be, "physics_s", 0.0)          # the loop's physics, stabilization left out
@@ -433,11 +471,13 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
     t_ep0 = time.perf_counter()
     while True:
         _, commands, phys = stepper.tick(commands)
+        if repairs is not None and repairs.resolve():     # before the next tick: planning is off the clock
+            commands = ex.commands()
         physics_ticks += bool(phys.any())
         ticks += 1
         finished = ~commands["active"] & ~written
         if finished.any():
-            _write(ex, be, items, plans, backend_name, version, np.nonzero(finished)[0], t_ep0)
+            _write(ex, be, items, plans, backend_name, version, np.nonzero(finished)[0], t_ep0, repairs)
             written |= finished
             bar.update(int(finished.sum()))
         if ex.done():
@@ -456,9 +496,35 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
             "sim_time_s": float(be.time_s)} | groups
 
 
-def _write(ex, be, items, plans, backend, version, worlds, t0) -> None:
+def _write(ex, be, items, plans, backend, version, worlds, t0, repairs=None) -> None:
     ws = [int(w) for w in worlds]
     for w, result in zip(ws, ex.results(ws)):      # only the worlds that have just ended
         it = items[w]
         it.store.append(episode_record(it.e, plans[it.e.key], result, it.pert, it.config,
-                                       backend, time.perf_counter() - t0, version, alignment_record(be, w)))
+                                       backend, time.perf_counter() - t0, version, alignment_record(be, w),
+                                       repairs=None if repairs is None else repairs.log[w]))
+
+
+def _repairs(ex, be, items, plans, gates, planner, client):
+    """The batch's repair step (``runner/repair.py``): each world's plan source answers its repairs
+    (the scripted reference policy, the built-in LLM of ``client``, or ``planner``)."""
+    from guidefetch.runner.repair import ObservationNoise, Repairs, scripted_repair
+
+    llm = None
+
+    def source(w, request):
+        nonlocal llm
+        e = items[w].e
+        if e.provenance == "scripted":
+            return scripted_repair(request, float(gates["tilt_max_deg"]))
+        if planner is not None:
+            return planner(request)
+        if llm is None:
+            from guidefetch.planners import LLMPlanner
+
+            llm = LLMPlanner(client)
+        return llm(request)
+
+    labels = ["scripted" if it.e.provenance == "scripted" else it.e.source for it in items]
+    return Repairs(ex, be, [it.e for it in items], [plans[it.e.key].compiled for it in items], source,
+                   ObservationNoise(), gates, labels)

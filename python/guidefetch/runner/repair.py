@@ -122,7 +122,8 @@ def repair_messages(scene: str, schedule: str, seed: int, fb: Mapping[str, Any],
     states = {a["id"]: a["state"] for a in fb["actions"]}
     lines = [REPAIR_HEADER, f"Repair {fb['attempt']}.", "Failed:"]
     for f in fb["failed"]:
-        gates = "; ".join(f"{g['gate']}: measured {g['measurement']}, threshold {g['threshold']} ({g['threshold_field']})"
+        gates = "; ".join(f"{g['gate']}: measured {g['measurement']}, threshold {g['threshold']} "
+                          f"({g['threshold_field']})"
                           for g in f["gates"])
         lines.append(f"- step {next((a['step'] for a in plan['actions'] if a['id'] == f['action']), '?')} "
                      f"{f['robot']} {f['skill']} {f['target']} at t = {f['time_s']:.3f} s: {gates}")
@@ -135,7 +136,8 @@ def repair_messages(scene: str, schedule: str, seed: int, fb: Mapping[str, Any],
     lines.append(f"Object (observed): ({o['x']:.3f}, {o['y']:.3f}, {o['z']:.3f}) m, heading {o['yaw']:.3f} rad, "
                  f"tilt {o['tilt_deg']:.1f} deg.")
     lines.append(REPAIR_FORMAT)
-    return ({"role": "system", "content": SYSTEM_MESSAGE}, {"role": "user", "content": base + "\n\n" + "\n".join(lines)})
+    user = base + "\n\n" + "\n".join(lines)
+    return ({"role": "system", "content": SYSTEM_MESSAGE}, {"role": "user", "content": user})
 
 
 def repair_schema(scene: str, schedule: str) -> dict:
@@ -189,6 +191,7 @@ class Repairs:
         e = self.episodes[w]
         fb = self.observe(w, fb_raw)
         plan = self.current[w]
+        assert plan is not None, "a world that waits for a repair was simulated, so it has a plan"
         req = RepairRequest(scene=e.scene, schedule=e.schedule if e.schedule != "auto" else self.be.worlds[w].schedule,
                             seed=e.seed, episode_id=e.id, attempt=int(fb["attempt"]), feedback=fb, plan=plan,
                             messages=(), schema={}, planner=self.labels[w])
@@ -204,8 +207,9 @@ class Repairs:
         latency = time.perf_counter() - t0
         entry: dict[str, Any] = {"attempt": req.attempt, "trigger": fb, "source": self.labels[w],
                                  "answer": text if text is None else text[:65536], "latency_s": latency}
-        if error is not None:
-            entry |= {"decision": "give_up", "accepted": False, "errors": [{"rule": "repair.planner_error", "message": error}],
+        if error is not None or text is None:
+            entry |= {"decision": "give_up", "accepted": False, "errors": [{"rule": "repair.planner_error",
+                                                                         "message": error or "no answer"}],
                       "actions": None}
             self.ex.apply_repair(w, None)
         else:

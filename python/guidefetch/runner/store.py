@@ -7,7 +7,10 @@ A run lives in ``runs/NAME/``:
   crash can at worst tear the last line; a torn last line is detected and cut off before the next
   append (and reported), never silently parsed.
 
-Episodes are keyed by ``(scene, seed, provenance, schedule)``; ``--resume`` skips keys already in
+Episodes are keyed by ``(scene, seed, provenance, schedule)``, where an episode of the requested
+schedule ``auto`` has the key schedule ``auto`` whatever schedule it chose (:func:`record_key`: its
+record's ``schedule`` is the chosen one, its ``schedule_choice`` says it was requested as ``auto``);
+``--resume`` skips keys already in
 ``records.jsonl``, so an interrupted run continues with no lost and no duplicated episode. A run
 holds the scripted plans and at most one other plan source (its configuration is checked on
 resume), so within a run the key names one episode per plan source; a custom planner's episodes
@@ -27,7 +30,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from guidefetch.errors import ConfigError, RecordError
-from guidefetch.vocab import PROVENANCES, SCHEDULES
+from guidefetch.vocab import AUTO, PROVENANCES, SCHEDULE_REQUESTS
 
 
 class TornRecordWarning(UserWarning):
@@ -102,6 +105,14 @@ class Episode:
         if self.source != self.provenance:
             out["planner"] = self.planner
         return out | {"episode_id": self.id}
+
+
+def record_key(rec: dict) -> tuple:
+    """The episode key ``(scene, seed, provenance, schedule)`` of a stored record: its schedule is
+    ``auto`` for an episode run with the schedule ``auto`` (its record holds ``schedule_choice``),
+    else the record's ``schedule``."""
+    sched = AUTO if rec.get("schedule_choice") is not None else rec["schedule"]
+    return (rec["scene"], rec["seed"], rec["provenance"], sched)
 
 
 def _split(value: str | Iterable[str], allowed: tuple[str, ...], what: str) -> list[str]:
@@ -187,7 +198,7 @@ def episode_list(scenes, seeds, provenances, schedules, planner: str | None = No
 
     scenes = _split(scenes, known_scenes(), "--scenes")
     provenances = _split(provenances, PROVENANCES, "--provenance")
-    schedules = _split(schedules, SCHEDULES, "--schedules")
+    schedules = _split(schedules, SCHEDULE_REQUESTS, "--schedules")
     seeds = parse_seeds(seeds) if not isinstance(seeds, list) else seeds
     return [Episode(sc, sd, pv, sh).with_planner(planner)
             for sc in scenes for sd in seeds for pv in provenances for sh in schedules]
@@ -326,7 +337,7 @@ class RecordStore:
                                                   hint="; run with --resume to repair")]
 
     def done_keys(self) -> set[tuple]:
-        return {(r["scene"], r["seed"], r["provenance"], r["schedule"]) for r in self.read()}
+        return {record_key(r) for r in self.read()}
 
     def iter_records(self) -> Iterator[dict]:
         yield from self.read()
@@ -338,7 +349,7 @@ class RecordStore:
         if self._keys is None:
             self.repair()
             self._keys = self.done_keys()
-        key = (record["scene"], record["seed"], record["provenance"], record["schedule"])
+        key = record_key(record)
         if key in self._keys:
             raise RecordError(f"{self.path}: a record for episode {record.get('episode_id', key)} is already "
                               f"stored (records are unique per (scene, seed, provenance, schedule))")

@@ -1,7 +1,9 @@
 """The sweep table: per variant and provenance, paired results with intervals.
 
 One row per (variant, provenance), from ``OUT/variants/<id>/records.jsonl`` loaded with
-:func:`guidefetch.analysis.load.load_runs` (so the loader's contract checks hold per variant):
+:func:`guidefetch.analysis.load.load_runs` (so the loader's contract checks hold per variant), its
+fixed-schedule episodes (those of ``schedules = ["auto"]``: ``guidefetch analyze`` on a variant's
+folder gives their choice tables):
 
 - success per schedule ``k/n`` with its Wilson interval (every episode of the group in the
   denominator, failures and plan-invalid episodes included);
@@ -26,7 +28,7 @@ import polars as pl
 
 from guidefetch.analysis import stats
 from guidefetch.analysis.config import BOOTSTRAP_RESAMPLES, DEFAULT_SEED, SIGNFLIP_DRAWS
-from guidefetch.analysis.load import KEY, load_runs
+from guidefetch.analysis.load import KEY, fixed_schedule_episodes, load_runs
 from guidefetch.analysis.markdown import write_table
 from guidefetch.analysis.tables import Table, common_success_pairs, fnum, fp, fsuccess, provenances_of
 from guidefetch.errors import RecordError
@@ -82,7 +84,7 @@ def sweep_frame(out: str | Path, *, seed: int = DEFAULT_SEED, n_resamples: int =
     for v in _variants(out):
         d = out / VARIANTS_DIR / v["id"]
         if (d / "records.jsonl").exists() and (d / "records.jsonl").stat().st_size:
-            frames[v["id"]] = (v, load_runs(d).frame)
+            frames[v["id"]] = (v, fixed_schedule_episodes(load_runs(d).frame))
     if not frames:
         raise RecordError(f"{out}/{VARIANTS_DIR}: no records to analyze")
     paper = frames.get(PAPER_VARIANT, (None, None))[1]
@@ -155,7 +157,7 @@ def robustness_frames(out: str | Path) -> tuple[pl.DataFrame, pl.DataFrame]:
         d = out / VARIANTS_DIR / v["id"]
         if not ((d / "records.jsonl").exists() and (d / "records.jsonl").stat().st_size):
             continue
-        df = load_runs(d).frame
+        df = fixed_schedule_episodes(load_runs(d).frame)
         scale = float(v.get("perturbation_scale", 1.0))
         for (scene, sched, prov), g in sorted(df.group_by(["scene", "schedule", "provenance"]),
                                               key=lambda t: t[0]):

@@ -80,14 +80,12 @@ def normalize_overrides(overrides: dict, defaults: dict | None = None, where: st
         if k == REPLAN_KEY:
             from guidefetch.runner.repair import check_replan
 
-            if isinstance(v, float) and v.is_integer():
-                v = int(v)
             try:
-                n = check_replan(v)
+                n = check_replan(int(v) if isinstance(v, float) and v.is_integer() else v)
             except ConfigError as e:
                 raise ConfigError(f"{where}.{k}: {e}") from None
             if n:
-                out[k] = n
+                out[k] = float(n)
             continue
         if k == SCALE_KEY:
             from guidefetch.sim.model.perturb import scale_problem
@@ -137,7 +135,7 @@ def make_variant(overrides: dict, defaults: dict | None = None) -> Variant:
     norm = normalize_overrides(overrides, defaults)
     gate_over = {k: v for k, v in norm.items() if k not in (SCALE_KEY, REPLAN_KEY)}
     return Variant(variant_id(norm, defaults), gate_over, defaults | gate_over, norm.get(SCALE_KEY, 1.0),
-                   int(norm.get(REPLAN_KEY, 0)))
+                   int(norm.get(REPLAN_KEY, 0.0)))
 
 
 def check_gates(gates: dict, where: str) -> None:

@@ -20,6 +20,7 @@ from pathlib import Path
 from guidefetch import _core
 from guidefetch.errors import ConfigError, RecordError
 from guidefetch.runner.store import RecordStore, write_json_atomic
+from guidefetch.runner.store import record_key as store_record_key
 from guidefetch.sweep.config import Variant
 
 VARIANTS_DIR = "variants"
@@ -30,7 +31,8 @@ def variant_dir(out: str | Path, vid: str) -> Path:
 
 
 def record_key(rec: dict) -> tuple:
-    return (rec["scene"], rec["seed"], rec["provenance"], rec["schedule"])
+    """A record's episode key (``runner.store.record_key``: ``auto`` episodes keyed by ``auto``)."""
+    return store_record_key(rec)
 
 
 class MergedRecords:

@@ -67,7 +67,8 @@ def replanning_frames(out: str | Path, variants: list[dict], *, seed: int = DEFA
             if len(common):
                 bs = stats.paired_bootstrap(x, y, n_resamples=n_resamples, seed=seed)
                 sf = stats.sign_flip_test(x - y, n_draws=SIGNFLIP_DRAWS, seed=seed)
-                row |= {"pairs": len(common), "diff": bs.mean, "diff_lo": bs.lo, "diff_hi": bs.hi, "p_signflip": sf.p_value}
+                row |= {"pairs": len(common), "diff": bs.mean, "diff_lo": bs.lo, "diff_hi": bs.hi,
+                        "p_signflip": sf.p_value}
         rows.append(row)
     gates: dict[tuple[float, int, str], dict] = {}
     for (scale, k), rs in recs.items():
@@ -145,7 +146,8 @@ def write_replanning_figure(f: pl.DataFrame, path: Path) -> list[Path]:
 
 def write_replanning(out: str | Path, variants: list[dict], tables_dir: Path, **kw) -> list[Path]:
     t1, t2 = replanning_tables(out, variants, **kw)
-    return write_table(t1, tables_dir) + write_table(t2, tables_dir) + write_replanning_figure(t1.frame, tables_dir / "replanning")
+    paths = write_table(t1, tables_dir) + write_table(t2, tables_dir)
+    return paths + write_replanning_figure(t1.frame, tables_dir / "replanning")
 
 
 __all__ = ["fnum", "replanning_frames", "replanning_tables", "write_replanning"]

@@ -19,7 +19,7 @@ import uuid
 from pathlib import Path
 
 from guidefetch.errors import RecordError
-from guidefetch.runner.store import RecordStore, try_lock_exclusive, write_json_atomic
+from guidefetch.runner.store import RecordStore, record_key, try_lock_exclusive, write_json_atomic
 from guidefetch.sweep.shard import Shard
 
 
@@ -76,7 +76,7 @@ def run_shard(shard: Shard, variants: dict, staging_root: str, *, backend: str =
             want = {e.key for e in eps}
             got = 0
             for rec in RecordStore(d).read():
-                key = (rec["scene"], rec["seed"], rec["provenance"], rec["schedule"])
+                key = record_key(rec)
                 if key in want:
                     out.append({"variant": vid, "record": rec})
                     got += 1

@@ -1,0 +1,143 @@
+"""``--schedules auto``: the schedule chosen by the planner, and the scripted reference's choice.
+
+An experiment may request the schedule ``auto`` (:data:`guidefetch.vocab.AUTO`) instead of
+``sequential`` or ``parallel``. Its prompt states the goal and describes both admissible plan
+structures without naming either (:mod:`guidefetch.llm.prompts`), its JSON schema admits both
+(:func:`guidefetch.llm.schema.plan_json_schema`), and the planner chooses.
+
+**The choice is read from the plan** (:func:`choose`): the answer is validated against both
+schedules by the same validator as every plan (``_core.validate_plan``). Accepted under exactly one
+schedule, that one is chosen, and the episode is simulated with it. Rejected under both, the
+episode is plan-invalid; its record keeps the violations of the schedule with fewer violations
+(ties: the first of ``SCHEDULES``, sequential) and names that schedule as ``chosen``, which then
+means only "the structure the rejected answer came closest to".
+
+**The scripted reference chooses by the estimated makespan** (:func:`estimated_makespans`,
+:func:`reference_schedule`), from the registered route lengths ``L`` (the polylines of the
+scene registry, ``_core.registry_json``), the controller's robot speeds ``v_g``, ``v_f``
+(``ControllerConfig.guider_speed_mps``, ``fetcher_speed_mps``) and the manipulation window
+``W = stage_s + approach_s + close_timeout_s + lift_s + hold_s`` of the gate configuration::
+
+    T_par = max(L[guider.start_final] / v_g,
+                L[fetcher.start_pickup] / v_f + W + L[fetcher.pickup_final] / v_f)
+    T_seq = (L[fetcher.start_final] + L[fetcher.final_pickup]) / v_f + W + L[fetcher.pickup_final] / v_f
+
+The reference is the schedule of smaller estimate (a tie goes to sequential, one robot). It is an
+estimate for the choice only, not a prediction of the simulated makespan: turns, the arrival
+radius and the close phase's early end at first contact (``close_timeout_s`` is its bound) are
+left out, and nothing in it is fitted to simulated runs.
+
+A record of an ``auto`` episode has ``schedule`` = the chosen schedule and ``schedule_choice`` =
+``{"requested": "auto", "chosen", "reference", "estimated_makespan_s": {"sequential", "parallel"}}``;
+its episode id ends in ``-auto`` (``home-s00-scripted-auto``). Online and custom-planner episodes
+carry the same ``reference`` (the scripted choice under the run's controller and gates), so the
+analysis can count agreement (Table 1's "Schedule-choice agreement" row).
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+from guidefetch.vocab import AUTO, SCHEDULES
+
+if TYPE_CHECKING:
+    from guidefetch.plans import PlanOutcome
+    from guidefetch.sim.control.controllers import ControllerConfig
+
+__all__ = ["AUTO", "WINDOW_KEYS", "choose", "complete_choice", "estimated_makespans", "manipulation_window_s",
+           "reference_schedule", "scripted_auto_plan", "validate_auto"]
+
+#: the gate-configuration durations (s) that make up the manipulation window of the estimate
+WINDOW_KEYS = ("stage_s", "approach_s", "close_timeout_s", "lift_s", "hold_s")
+
+
+def manipulation_window_s(gates: Mapping[str, Any] | None = None) -> float:
+    """``stage_s + approach_s + close_timeout_s + lift_s + hold_s`` of ``gates`` (a full gate
+    configuration or overrides of the default, ``_core.gate_config_json``)."""
+    from guidefetch import _core
+
+    g = json.loads(_core.gate_config_json()) | dict(gates or {})
+    return float(sum(float(g[k]) for k in WINDOW_KEYS))
+
+
+def route_lengths_m(scene: str) -> dict[str, float]:
+    """Each registered route's polyline length (m) of ``scene``."""
+    from guidefetch.scenes.registry import polyline_length_m, route_waypoints, scene_geometry
+    from guidefetch.vocab import ROUTES
+
+    geom = scene_geometry(scene)
+    return {r: polyline_length_m(route_waypoints(geom, r)) for r in ROUTES}
+
+
+def estimated_makespans(scene: str, controller: ControllerConfig | None = None,
+                        gates: Mapping[str, Any] | None = None) -> dict[str, float]:
+    """``{"sequential": T_seq, "parallel": T_par}`` in seconds (the module's formula)."""
+    from guidefetch.sim.control.controllers import ControllerConfig
+
+    c = controller or ControllerConfig()
+    vg, vf = float(c.guider_speed_mps), float(c.fetcher_speed_mps)
+    L = route_lengths_m(scene)
+    w = manipulation_window_s(gates)
+    deliver = L["fetcher.pickup_final"] / vf
+    par = max(L["guider.start_final"] / vg, L["fetcher.start_pickup"] / vf + w + deliver)
+    seq = (L["fetcher.start_final"] + L["fetcher.final_pickup"]) / vf + w + deliver
+    return {"sequential": float(seq), "parallel": float(par)}
+
+
+def reference_schedule(estimates: Mapping[str, float]) -> str:
+    """The schedule of smaller estimated makespan (a tie: the first of ``SCHEDULES``)."""
+    return min(SCHEDULES, key=lambda s: (float(estimates[s]), SCHEDULES.index(s)))
+
+
+def validate_auto(text: str, scene: str) -> dict:
+    """The validator's verdict on ``text`` under both schedules, as one verdict (the keys of
+    ``guidefetch.llm.online.validate_text``) plus ``schedule``: the schedule it is accepted under,
+    or, rejected under both, the one with fewer violations (a tie: the first of ``SCHEDULES``),
+    whose errors the verdict holds. Accepted under both is impossible for the paper's templates and
+    is refused."""
+    from guidefetch.errors import PlanValidationError
+    from guidefetch.llm.online import validate_text
+
+    verdicts = {s: validate_text(text, scene, s) for s in SCHEDULES}
+    accepted = [s for s in SCHEDULES if verdicts[s]["accepted"]]
+    if len(accepted) > 1:
+        raise PlanValidationError(f"scene {scene!r}: a plan accepted under every schedule ({accepted}); "
+                                  "the schedule of an auto episode cannot be read from it")
+    sched = accepted[0] if accepted else min(SCHEDULES, key=lambda s: (len(verdicts[s]["errors"]),
+                                                                      SCHEDULES.index(s)))
+    return verdicts[sched] | {"schedule": sched}
+
+
+def choose(text: str, scene: str) -> tuple[str, dict]:
+    """``(chosen schedule, verdict)`` of an answer to an ``auto`` request (:func:`validate_auto`)."""
+    v = validate_auto(text, scene)
+    return v["schedule"], v
+
+
+def choice_of(chosen: str) -> dict:
+    """The part of a record's ``schedule_choice`` the plan itself gives."""
+    return {"requested": AUTO, "chosen": chosen}
+
+
+def complete_choice(plan: PlanOutcome, scene: str, controller: ControllerConfig | None = None,
+                    gates: Mapping[str, Any] | None = None) -> PlanOutcome:
+    """``plan`` with its ``schedule_choice`` completed by the scripted reference's choice and the
+    estimates under ``controller`` and ``gates`` (the run's); a plan of a fixed schedule is left
+    as is. Returns ``plan`` (changed in place)."""
+    if plan.schedule_choice is None:
+        return plan
+    est = estimated_makespans(scene, controller, gates)
+    plan.schedule_choice = {"requested": AUTO, "chosen": plan.schedule_choice["chosen"],
+                            "reference": reference_schedule(est), "estimated_makespan_s": est}
+    return plan
+
+
+def scripted_auto_plan(scene: str, controller: ControllerConfig | None = None,
+                       gates: Mapping[str, Any] | None = None) -> tuple[str, dict[str, float]]:
+    """The scripted reference's answer to an ``auto`` request: the scripted plan text of the
+    schedule of smaller estimated makespan, and the estimates."""
+    from guidefetch import _core
+
+    est = estimated_makespans(scene, controller, gates)
+    return _core.scripted_plan_json(scene, reference_schedule(est)), est
