@@ -186,3 +186,11 @@ def test_cli_reproduce_and_plan_take_auto(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out) == json.loads(_core.scripted_plan_json("hospital", ref))
     with pytest.raises(gf.ConfigError, match="auto"):
         gf.Experiment(scenes="home", seeds=1, schedules="automatic")
+
+
+def test_default_speeds_are_the_default_controllers():
+    from guidefetch.schedule_choice import DEFAULT_SPEEDS_MPS
+    from guidefetch.sim.control.controllers import ControllerConfig
+
+    c = ControllerConfig()
+    assert DEFAULT_SPEEDS_MPS == {"guider": c.guider_speed_mps, "fetcher": c.fetcher_speed_mps}

@@ -209,6 +209,10 @@ class Experiment:
         on the CPU backend, ``"event"`` on warp, ``"full"`` with a policy gait; records say which ran.
     perturbation_scale:
         Multiplies the paper's perturbation bounds (1 = the paper, 0 = unperturbed).
+    replan:
+        Repairs allowed per episode (0, the default, is the paper's protocol: a failed gate ends
+        the episode). With ``K > 0`` a failed gate suspends its branch and the episode's plan source
+        answers a repair request (docs/ARCHITECTURE.md, "Repairs"); CPU backend.
     threads:
         CPU backend threads (default: all cores).
     warp:
@@ -228,6 +232,7 @@ class Experiment:
                  llm: LLMConfig | None = None,
                  stepping: str | None = None,
                  perturbation_scale: float = 1.0,
+                 replan: int = 0,
                  threads: int | None = None,
                  warp: WarpSettings | None = None):
         from guidefetch.sim.backends.stepping import check_stepping, default_stepping
@@ -235,7 +240,7 @@ class Experiment:
 
         self._args = dict(scenes=scenes, seeds=seeds, schedules=schedules, provenance=provenance, planner=planner,
                           backend=backend, gates=gates, controller=controller, llm=llm, stepping=stepping,
-                          perturbation_scale=perturbation_scale, threads=threads, warp=warp)
+                          perturbation_scale=perturbation_scale, replan=replan, threads=threads, warp=warp)
         from guidefetch.scenes.scene import known_scenes
 
         known = list(known_scenes())
@@ -283,6 +288,12 @@ class Experiment:
         if problem:
             raise ConfigError(argument("perturbation_scale") + problem.removeprefix("perturbation_scale"))
         self.perturbation_scale = float(perturbation_scale)
+        from guidefetch.runner.repair import check_replan
+
+        self.replan = check_replan(replan)
+        if self.replan and backend != "cpu":
+            raise ConfigError(f"{argument('replan')} {self.replan}: expected the cpu backend, which re-aligns the arm "
+                              f"for a repair; found backend {backend!r}")
         if threads is not None:
             if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
                 raise ConfigError(f"{argument('threads')}: expected an integer >= 1 (or None: all cores), "
@@ -329,7 +340,8 @@ class Experiment:
         return {"scenes": list(self.scenes), "seeds": list(self.seeds), "schedules": list(self.schedules),
                 "provenance": list(self.labels), "backend": self.backend, "gates": self.gates.to_json(),
                 "controller": self.controller.to_json(), "llm": self.plan_source(), "stepping": self.stepping,
-                "perturbation_scale": self.perturbation_scale, "episodes": len(self.episodes)}
+                "perturbation_scale": self.perturbation_scale, "episodes": len(self.episodes)} | (
+                    {"replan": self.replan} if self.replan else {})
 
     def __repr__(self) -> str:
         seeds = (f"{self.seeds[0]}..{self.seeds[-1]}"
@@ -348,6 +360,8 @@ class Experiment:
             parts.append(f"llm={self.llm!r}")
         if self.perturbation_scale != 1.0:
             parts.append(f"perturbation_scale={self.perturbation_scale:g}")
+        if self.replan:
+            parts.append(f"replan={self.replan}")
         return f"Experiment({', '.join(parts)})"
 
     def default_out(self) -> Path:
@@ -381,7 +395,7 @@ class Experiment:
             batch = run_batch(self.episodes, path, backend=self.backend, resume=resume, llm_config=self.llm,
                               controller=self.controller, gate_overrides=self.gates.to_json(), progress=progress,
                               backend_kw=kw, perturbation_scale=self.perturbation_scale, stepping=self.stepping,
-                              planner=self.planner)
+                              planner=self.planner, replan=self.replan)
         except KeyboardInterrupt:
             n = len(RecordStore(path).read()) if (path / "records.jsonl").is_file() else 0
             print(f"interrupted: {n} finished episode(s) are kept in {path}; "

@@ -43,7 +43,11 @@ from guidefetch.vocab import AUTO, SCHEDULES
 
 if TYPE_CHECKING:
     from guidefetch.plans import PlanOutcome
-    from guidefetch.sim.control.controllers import ControllerConfig
+
+#: The robot speeds (m/s) of the default controller (``ControllerConfig``), used where no controller
+#: is given. This module is in the planning layer, below ``sim.control`` (docs/ARCHITECTURE.md,
+#: "Layers"), so it cannot read them there; ``tests/test_schedule_auto.py`` checks they are equal.
+DEFAULT_SPEEDS_MPS = {"guider": 0.22, "fetcher": 0.22}
 
 __all__ = ["AUTO", "WINDOW_KEYS", "choose", "complete_choice", "estimated_makespans", "manipulation_window_s",
            "reference_schedule", "scripted_auto_plan", "validate_auto"]
@@ -70,13 +74,14 @@ def route_lengths_m(scene: str) -> dict[str, float]:
     return {r: polyline_length_m(route_waypoints(geom, r)) for r in ROUTES}
 
 
-def estimated_makespans(scene: str, controller: ControllerConfig | None = None,
+def estimated_makespans(scene: str, controller: Any = None,
                         gates: Mapping[str, Any] | None = None) -> dict[str, float]:
-    """``{"sequential": T_seq, "parallel": T_par}`` in seconds (the module's formula)."""
-    from guidefetch.sim.control.controllers import ControllerConfig
-
-    c = controller or ControllerConfig()
-    vg, vf = float(c.guider_speed_mps), float(c.fetcher_speed_mps)
+    """``{"sequential": T_seq, "parallel": T_par}`` in seconds (the module's formula), with the
+    speeds of ``controller`` (a ``ControllerConfig``; None: :data:`DEFAULT_SPEEDS_MPS`)."""
+    if controller is None:
+        vg, vf = DEFAULT_SPEEDS_MPS["guider"], DEFAULT_SPEEDS_MPS["fetcher"]
+    else:
+        vg, vf = float(controller.guider_speed_mps), float(controller.fetcher_speed_mps)
     L = route_lengths_m(scene)
     w = manipulation_window_s(gates)
     deliver = L["fetcher.pickup_final"] / vf
@@ -120,7 +125,7 @@ def choice_of(chosen: str) -> dict:
     return {"requested": AUTO, "chosen": chosen}
 
 
-def complete_choice(plan: PlanOutcome, scene: str, controller: ControllerConfig | None = None,
+def complete_choice(plan: PlanOutcome, scene: str, controller: Any = None,
                     gates: Mapping[str, Any] | None = None) -> PlanOutcome:
     """``plan`` with its ``schedule_choice`` completed by the scripted reference's choice and the
     estimates under ``controller`` and ``gates`` (the run's); a plan of a fixed schedule is left
@@ -133,7 +138,7 @@ def complete_choice(plan: PlanOutcome, scene: str, controller: ControllerConfig 
     return plan
 
 
-def scripted_auto_plan(scene: str, controller: ControllerConfig | None = None,
+def scripted_auto_plan(scene: str, controller: Any = None,
                        gates: Mapping[str, Any] | None = None) -> tuple[str, dict[str, float]]:
     """The scripted reference's answer to an ``auto`` request: the scripted plan text of the
     schedule of smaller estimated makespan, and the estimates."""

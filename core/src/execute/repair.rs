@@ -305,3 +305,95 @@ fn state_name(s: ActionState) -> &'static str {
         ActionState::Failed => "failed",
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests: a failed unwrap is the failure report
+mod tests {
+    use super::super::test_support::{ends, spec, PAR};
+    use super::super::{field, ActionState, Error, Executor, Mode, NFIELD};
+    use crate::config::GateConfig;
+
+    /// Both robots at their route ends (route 0 for the guider, 3 for the fetcher), no contact.
+    fn row(t: f64) -> [f64; NFIELD] {
+        let mut r = [0.0; NFIELD];
+        r[field::TIME_S] = t;
+        r[field::ROOT_X[0]] = 5.0;
+        r[field::ROOT_X[1]] = 2.0;
+        r[field::ROOT_X[1] + 1] = 3.0;
+        r[field::ROUTE_PROGRESS[0]] = 1.0;
+        r[field::ROUTE_PROGRESS[1]] = 1.0;
+        r[field::OBJECT_QW] = 1.0;
+        r
+    }
+
+    /// Step one substep at a time until world 0 waits for a repair or ends; returns the time.
+    fn run_until_feedback(ex: &mut Executor, mut k: usize) -> usize {
+        while !ex.awaiting(0) && !ex.done() {
+            ex.step(&row(k as f64 * 0.005), [1, 1, NFIELD]).unwrap();
+            k += 1;
+            assert!(k < 100_000);
+        }
+        k
+    }
+
+    const REPAIRED: &str = r#"{"actions":[
+      {"id":"a1","step":1,"robot":"guider","skill":"navigate","target":"F","params":{},"deps":[]},
+      {"id":"a2","step":1,"robot":"fetcher","skill":"move","target":"P","params":{},"deps":[]},
+      {"id":"a3-r1","step":2,"robot":"fetcher","skill":"grasp","target":"O","params":{},"deps":["a2"]},
+      {"id":"a4-r1","step":3,"robot":"fetcher","skill":"carry","target":"O","params":{"destination":"F"},"deps":["a3-r1"]}]}"#;
+
+    #[test]
+    fn a_failed_grasp_suspends_and_a_repair_resumes_it() {
+        let mut ex = Executor::new(&[spec(PAR, "parallel")], GateConfig::default(), &ends(1), 0.005).unwrap();
+        ex.set_replan(&[1]).unwrap();
+        let k = run_until_feedback(&mut ex, 0);
+        assert!(ex.awaiting(0) && !ex.done());
+        let fb = ex.feedback()[0].clone();
+        assert_eq!(fb.attempt, 1);
+        assert_eq!(fb.failed[0].action, "a3");
+        assert_eq!(fb.failed[0].gates[0].gate, "grasp.bilateral_contact");
+        // the failure lives in the feedback, not in the result, while the world waits
+        let r = &ex.results()[0];
+        assert!(r.first_failed_gate.is_none() && r.active);
+        assert_eq!(ex.commands().mode[1], Mode::Idle as i32);
+        // a plan that drops a succeeded action or reuses the failed id is refused, the world still waits
+        let reuse = REPAIRED.replace("a3-r1", "a3");
+        let e = ex.apply_repair(0, Some(&reuse)).unwrap_err();
+        assert!(matches!(&e, Error::Validation(v) if v.iter().any(|x| x.rule == "execute.repair_id")), "{e}");
+        assert!(ex.awaiting(0));
+        ex.apply_repair(0, Some(REPAIRED)).unwrap();
+        assert!(!ex.awaiting(0));
+        assert_eq!(ex.commands().mode[1], Mode::Stage as i32);
+        let r = &ex.results()[0];
+        let states: Vec<_> = r.actions.iter().map(|a| (a.id.as_str(), a.state)).collect();
+        assert!(states.contains(&("a3", ActionState::Failed)) && states.contains(&("a3-r1", ActionState::Running)), "{states:?}");
+        // the second grasp fails too: no repairs left, the episode ends with that gate
+        run_until_feedback(&mut ex, k);
+        assert!(ex.done());
+        let r = &ex.results()[0];
+        assert_eq!(r.first_failed_gate.as_deref(), Some("grasp.bilateral_contact"));
+        assert_eq!(r.failed_action.as_deref(), Some("a3-r1"));
+        assert!(!r.success);
+    }
+
+    #[test]
+    fn giving_up_ends_the_world_with_the_feedbacks_failure() {
+        let mut ex = Executor::new(&[spec(PAR, "parallel")], GateConfig::default(), &ends(1), 0.005).unwrap();
+        ex.set_replan(&[2]).unwrap();
+        run_until_feedback(&mut ex, 0);
+        ex.apply_repair(0, None).unwrap();
+        assert!(ex.done() && !ex.awaiting(0));
+        let r = &ex.results()[0];
+        assert_eq!(r.first_failed_gate.as_deref(), Some("grasp.bilateral_contact"));
+        assert_eq!(r.failed_action.as_deref(), Some("a3"));
+        assert!(ex.apply_repair(0, None).is_err(), "a world that does not wait takes no repair");
+    }
+
+    #[test]
+    fn without_replanning_a_failure_ends_the_world() {
+        let mut ex = Executor::new(&[spec(PAR, "parallel")], GateConfig::default(), &ends(1), 0.005).unwrap();
+        run_until_feedback(&mut ex, 0);
+        assert!(ex.done() && ex.feedback().is_empty());
+        assert!(ex.set_replan(&[1, 1]).is_err());
+    }
+}

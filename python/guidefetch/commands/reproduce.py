@@ -10,7 +10,7 @@ import json
 FLAGS = {"scenes": "--scenes", "seeds": "--seeds", "schedules": "--schedules", "provenance": "--provenance",
          "backend": "--backend", "stepping": "--stepping", "perturbation_scale": "--perturbation-scale",
          "threads": "--threads", "warp": "--warp", "out": "--out", "Experiment.run(out)": "--out",
-         "resume=True": "--resume"}
+         "resume=True": "--resume", "replan": "--replan"}
 
 
 def add_parser(sub) -> None:
@@ -39,6 +39,10 @@ def add_parser(sub) -> None:
     p.add_argument("--perturbation-scale", type=float, default=1.0,
                    help="multiplies the paper's perturbation bounds (start offset, object pose, mass and "
                         "friction ranges) about their nominal values; 1 = the paper, 0 = unperturbed")
+    p.add_argument("--replan", type=int, default=0, metavar="K",
+                   help="repairs per episode: with K > 0 a failed gate suspends its branch and the plan source "
+                        "answers a repair request (the scripted reference policy for scripted plans); 0 (default): "
+                        "a failed gate ends the episode, as in the paper. CPU backend")
     p.add_argument("--stepping", default=None, choices=["jump", "event", "full"],
                    help="'event': physics only in the manipulation windows, every other phase computed "
                         "kinematically; 'jump': as 'event', with the kinematic ticks run by the core from one "
@@ -95,7 +99,7 @@ def _run(args) -> int:
     exp = Experiment(scenes=scenes_to_run(args), seeds=args.seeds, schedules=args.schedules, provenance=args.provenance,
                      backend=args.backend, gates=gates, controller=ControllerConfig(gait=args.gait),
                      llm=LLMConfig.from_env(**llm), stepping=args.stepping,
-                     perturbation_scale=args.perturbation_scale,
+                     perturbation_scale=args.perturbation_scale, replan=args.replan,
                      threads=args.threads if args.backend == "cpu" else None,
                      warp=parse_settings(args.warp) if args.warp is not None else None)
     result = exp.run(args.out, resume=args.resume, progress=not args.no_progress)

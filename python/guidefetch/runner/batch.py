@@ -144,7 +144,8 @@ class RunGroup:
 def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "cpu", resume: bool = False,
               llm_config=None, controller: ControllerConfig | None = None,
               gate_overrides: dict | None = None, progress: bool = True, backend_kw: dict | None = None,
-              perturbation_scale: float = 1.0, stepping: str | None = None, planner=None) -> dict:
+              perturbation_scale: float = 1.0, stepping: str | None = None, planner=None,
+              replan: int = 0) -> dict:
     """Run ``episodes`` as one batch into ``out_dir``; return a summary dict.
 
     ``perturbation_scale`` multiplies the paper's perturbation bounds (``sim/model/perturb.py``); 1 is
@@ -155,8 +156,9 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
     (``sim/backends/stepping.py``). ``llm_config``: a ``ClientConfig``
     (used as is) or a dict of its fields (resolved with the environment, as the CLI does).
     ``planner``: the plan source of the ``online`` episodes (``guidefetch.planners``; None: the
-    LLM of ``llm_config``)."""
-    return run_groups([RunGroup(list(episodes), Path(out_dir), float(perturbation_scale))], backend=backend,
+    LLM of ``llm_config``). ``replan``: repairs per episode (0: a failed gate ends it;
+    ``runner/repair.py``)."""
+    return run_groups([RunGroup(list(episodes), Path(out_dir), float(perturbation_scale), int(replan))], backend=backend,
                       resume=resume, llm_config=llm_config, controller=controller, gate_overrides=gate_overrides,
                       progress=progress, backend_kw=backend_kw, stepping=stepping, planner=planner)[0]
 

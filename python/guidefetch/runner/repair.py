@@ -17,8 +17,8 @@ runner then, before the next tick (planning is off the mission clock):
    the observed handle pose where the repair grasps again, or gives up (an empty answer, a
    rejected one, or a planner error) and the world ends failed.
 
-Every repair goes into the record's ``repairs``: trigger, answer, validation, compiled action ids,
-and planning latency (not mission time).
+Every repair goes into the record's ``repairs``: trigger, answer, its normalized plan, validation,
+the compiled action ids, and planning latency (not mission time).
 """
 from __future__ import annotations
 
@@ -214,7 +214,8 @@ class Repairs:
             self.ex.apply_repair(w, None)
         else:
             out = json.loads(_core.validate_repair(text, json.dumps(plan), json.dumps(fb), req.scene, req.schedule))
-            entry |= {"decision": out["decision"], "accepted": out["accepted"], "errors": out["errors"]}
+            entry |= {"decision": out["decision"], "accepted": out["accepted"], "errors": out["errors"],
+                      "plan": out["plan"]}
             if out["decision"] == "repair" and out["accepted"]:
                 compiled = out["compiled"]
                 self.ex.apply_repair(w, json.dumps(compiled))
