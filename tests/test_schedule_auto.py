@@ -193,4 +193,4 @@ def test_default_speeds_are_the_default_controllers():
     from guidefetch.sim.control.controllers import ControllerConfig
 
     c = ControllerConfig()
-    assert DEFAULT_SPEEDS_MPS == {"guider": c.guider_speed_mps, "fetcher": c.fetcher_speed_mps}
+    assert {"guider": c.guider_speed_mps, "fetcher": c.fetcher_speed_mps} == DEFAULT_SPEEDS_MPS

@@ -158,9 +158,10 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
     ``planner``: the plan source of the ``online`` episodes (``guidefetch.planners``; None: the
     LLM of ``llm_config``). ``replan``: repairs per episode (0: a failed gate ends it;
     ``runner/repair.py``)."""
-    return run_groups([RunGroup(list(episodes), Path(out_dir), float(perturbation_scale), int(replan))], backend=backend,
-                      resume=resume, llm_config=llm_config, controller=controller, gate_overrides=gate_overrides,
-                      progress=progress, backend_kw=backend_kw, stepping=stepping, planner=planner)[0]
+    group = RunGroup(list(episodes), Path(out_dir), float(perturbation_scale), int(replan))
+    return run_groups([group], backend=backend, resume=resume, llm_config=llm_config, controller=controller,
+                      gate_overrides=gate_overrides, progress=progress, backend_kw=backend_kw, stepping=stepping,
+                      planner=planner)[0]
 
 
 def backend_settings(backend: str, backend_kw: dict | None) -> tuple[dict, dict | None]:
