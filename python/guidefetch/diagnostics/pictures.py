@@ -251,10 +251,34 @@ def frame_data(be, d, simulated: bool) -> None:
     mujoco.mj_forward(m, d)
 
 
+# The grasp camera: from the fetcher's side of the support, above the jaw and the cup, so that the
+# jaw, the cup and the support's edge between them and the robot are in frame (the support does not
+# hide the cup from there, and the arm does not hide the jaw).
+GRASP_CAMERA_DISTANCE_M = 0.6
+GRASP_CAMERA_ELEVATION_DEG = -35.0
+GRASP_CAMERA_SIDE_DEG = 70.0       # off the line from the cup to the fetcher, toward its left
+
+
+def grasp_camera(m, d) -> mujoco.MjvCamera:
+    """A free camera aimed at the midpoint of the cup and the gripper's grasp point
+    (``fetcher_tcp``), from the fetcher's side, above (the constants above)."""
+    cup = d.xpos[m.body("handled_cup").id].copy()
+    tcp = d.site("fetcher_tcp").xpos.copy()
+    root = d.xpos[m.body("fetcher_root").id]
+    toward_robot = root[:2] - cup[:2]
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = 0.5 * (cup + tcp)
+    cam.distance, cam.elevation = GRASP_CAMERA_DISTANCE_M, GRASP_CAMERA_ELEVATION_DEG
+    # MuJoCo's azimuth points from the camera toward lookat: the camera sits on the robot's side
+    cam.azimuth = float(np.degrees(np.arctan2(-toward_robot[1], -toward_robot[0]))) + GRASP_CAMERA_SIDE_DEG
+    return cam
+
+
 def hold_end_still(rec: dict, width: int = 640, height: int = 480) -> tuple[np.ndarray, dict]:
     """A still of the record's episode at the end of its hold (the last HOLD tick, or the tick
-    its world ended in during the hold), from a camera beside the gripper looking at the handle
-    and the support. Returns ``(rgb (height, width, 3), {"time_s", "fetcher_mode"})``."""
+    its world ended in during the hold), from :func:`grasp_camera`: the jaw, the cup and the
+    support's edge in frame. Returns ``(rgb (height, width, 3), {"time_s", "fetcher_mode"})``."""
     from guidefetch.vocab import Mode
 
     d = None
@@ -273,14 +297,7 @@ def hold_end_still(rec: dict, width: int = 640, height: int = 480) -> tuple[np.n
     if d is None or last is None:
         raise ValueError(f"{rec['episode_id']}: the re-run never reached HOLD")
     m = be.models[0]
-    cup = d.xpos[m.body("handled_cup").id].copy()
-    root = d.xpos[m.body("fetcher_root").id]
-    away = cup[:2] - root[:2]
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = cup
-    cam.distance, cam.elevation = 0.85, -12.0
-    cam.azimuth = float(np.degrees(np.arctan2(away[1], away[0]))) + 120.0
+    cam = grasp_camera(m, d)
     with mujoco.Renderer(m, height=height, width=width) as r:
         r.update_scene(d, cam)
         img = r.render().copy()
