@@ -113,3 +113,28 @@ def test_whole_missions_on_a_gpu_match_the_cpu_backend(tmp_path):
     from guidefetch.runner.store import episode_list
 
     _compare(tmp_path, episode_list("home,supermarket,hospital", "1", "scripted", "sequential,parallel"), "cuda:0")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAS_MJW, reason="needs warp + mujoco_warp importable")
+def test_repairs_on_warps_cpu_device_follow_the_cpu_backend(tmp_path):
+    """Replanning on the warp backend (its ``realign``): a gripper that never closes fails the grasp
+    gate, the scripted policy repairs once, the repaired grasp fails again; the same repairs, action
+    ids and states as on the CPU backend."""
+    from guidefetch.runner.batch import run_batch
+    from guidefetch.runner.store import Episode, RecordStore
+    from guidefetch.sim.control.controllers import ControllerConfig
+
+    eps = [Episode("home", 0, "scripted", "parallel")]
+    ctl = ControllerConfig(fault_gripper_never_closes=True)
+    run_batch(eps, tmp_path / "cpu", backend="cpu", progress=False, controller=ctl, replan=1)
+    run_batch(eps, tmp_path / "warp", backend="warp", progress=False, controller=ctl, replan=1,
+              backend_kw={"device": "cpu"})
+    (c,) = RecordStore(tmp_path / "cpu").read()
+    (w,) = RecordStore(tmp_path / "warp").read()
+    assert [(x["decision"], x["accepted"], x["actions"]) for x in w["repairs"]] == \
+        [(x["decision"], x["accepted"], x["actions"]) for x in c["repairs"]]
+    assert len(w["repairs"]) == 1 and w["repairs"][0]["accepted"]
+    assert [(a["id"], a["state"]) for a in w["actions"]] == [(a["id"], a["state"]) for a in c["actions"]]
+    assert w["first_failed_gate"] == c["first_failed_gate"] == "grasp.bilateral_contact"
+    assert [t["mode"] for t in w["mode_transitions"]] == [t["mode"] for t in c["mode_transitions"]]

@@ -212,7 +212,7 @@ class Experiment:
     replan:
         Repairs allowed per episode (0, the default, is the paper's protocol: a failed gate ends
         the episode). With ``K > 0`` a failed gate suspends its branch and the episode's plan source
-        answers a repair request (docs/ARCHITECTURE.md, "Repairs"); CPU backend.
+        answers a repair request (docs/ARCHITECTURE.md, "Repairs").
     threads:
         CPU backend threads (default: all cores).
     warp:
@@ -291,9 +291,6 @@ class Experiment:
         from guidefetch.runner.repair import check_replan
 
         self.replan = check_replan(replan)
-        if self.replan and backend != "cpu":
-            raise ConfigError(f"{argument('replan')} {self.replan}: expected the cpu backend, which re-aligns the arm "
-                              f"for a repair; found backend {backend!r}")
         if threads is not None:
             if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
                 raise ConfigError(f"{argument('threads')}: expected an integer >= 1 (or None: all cores), "

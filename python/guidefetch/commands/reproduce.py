@@ -42,7 +42,7 @@ def add_parser(sub) -> None:
     p.add_argument("--replan", type=int, default=0, metavar="K",
                    help="repairs per episode: with K > 0 a failed gate suspends its branch and the plan source "
                         "answers a repair request (the scripted reference policy for scripted plans); 0 (default): "
-                        "a failed gate ends the episode, as in the paper. CPU backend")
+                        "a failed gate ends the episode, as in the paper")
     p.add_argument("--stepping", default=None, choices=["jump", "event", "full"],
                    help="'event': physics only in the manipulation windows, every other phase computed "
                         "kinematically; 'jump': as 'event', with the kinematic ticks run by the core from one "

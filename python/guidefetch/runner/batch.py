@@ -244,9 +244,6 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
             if g.replan:                # replanning on (absent: 0, the paper's protocol)
                 from guidefetch.runner.repair import ObservationNoise, check_replan
 
-                if backend != "cpu":
-                    raise ConfigError(f"{argument('replan')} {g.replan}: expected the cpu backend, which re-aligns the "
-                                      f"arm for a repair; found backend {backend!r}")
                 config |= {"replan": check_replan(g.replan), "observation": ObservationNoise().to_json()}
             from guidefetch.scenes.scene import scene_origins
 

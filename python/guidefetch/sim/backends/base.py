@@ -59,4 +59,11 @@ class Backend(Protocol):
         """Apply one control tick (``nsub`` substeps) to the active worlds in ``advance`` (default
         all), by physics for those in ``physics`` (default all advanced), and return the snapshot."""
 
+    def robot_yaw(self, world: int) -> tuple[float, float]:
+        """The guider's and the fetcher's headings (rad) of ``world`` now (a repair's feedback)."""
+
+    def realign(self, world: int, object_xyz, object_yaw: float) -> None:
+        """Re-align ``world``'s arm for a repair's grasp to an upright cup at ``object_xyz`` with
+        heading ``object_yaw`` (the observed pose), staged from the arm's current target."""
+
     # Path lengths are not a backend concern: the Rust executor measures them from the snapshots.
