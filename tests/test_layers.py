@@ -16,7 +16,8 @@ PKG = Path(__file__).resolve().parents[1] / "python" / "guidefetch"
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base", ("guidefetch._core", "guidefetch.vocab", "guidefetch.errors", "guidefetch.fields", "guidefetch.calls")),
     ("scenes", ("guidefetch.scenes",)),
-    ("planning", ("guidefetch.plans", "guidefetch.llm", "guidefetch.planners", "guidefetch.schedule_choice")),
+    ("planning", ("guidefetch.plans", "guidefetch.llm", "guidefetch.planners", "guidefetch.schedule_choice",
+                  "guidefetch.repairs")),
     ("sim.model", ("guidefetch.sim", "guidefetch.sim.model")),
     ("sim.control", ("guidefetch.sim.control",)),
     ("sim.backends", ("guidefetch.sim.backends",)),

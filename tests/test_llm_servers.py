@@ -175,9 +175,8 @@ def test_repair_request_answered_by_llama_cpp_pythons_server(tmp_path, llama_cpp
     first plan is the scripted one (this model gives no valid plans: README, "LLM servers"), so
     the episode reaches its grasp; only the repair comes from the model."""
     from guidefetch.configs import LLMConfig
-    from guidefetch.planners import FunctionPlanner, LLMPlanner
+    from guidefetch.planners import FunctionPlanner, LLMPlanner, RepairRequest
     from guidefetch.runner.batch import RunGroup, run_groups
-    from guidefetch.runner.repair import RepairRequest
     from guidefetch.runner.store import Episode
     from guidefetch.sim.control.controllers import ControllerConfig
 

@@ -7,9 +7,8 @@ import json
 
 from fake_llm_server import FakeLLMServer
 from guidefetch import _core
-from guidefetch.planners import FunctionPlanner
+from guidefetch.planners import FunctionPlanner, RepairRequest
 from guidefetch.runner.batch import RunGroup, run_groups
-from guidefetch.runner.repair import RepairRequest
 from guidefetch.runner.store import Episode, RecordStore
 from guidefetch.sim.control.controllers import ControllerConfig
 
@@ -121,3 +120,17 @@ def test_fake_server_with_a_correct_repair_recovers_the_episode(tmp_path):
     assert rep["accepted"] and rep["decision"] == "repair" and rep["source"] == "online"
     assert rep["trigger"]["failed"][0]["gates"][0]["gate"] == "grasp.bilateral_contact"
     assert r["success"] and r["first_failed_gate"] is None and r["makespan_s"] > 0
+
+
+def test_scripted_planner_as_a_custom_planner_answers_repairs_with_the_reference_policy(tmp_path):
+    """ScriptedPlanner through the custom-planner path gets the repair requests too, and answers
+    them as the scripted episodes' reference policy does."""
+    from guidefetch.planners import ScriptedPlanner
+
+    ctl = ControllerConfig(fault_gripper_never_closes=True)
+    ref = FunctionPlanner(ScriptedPlanner(), label="reference")
+    online = _run(tmp_path, [Episode("home", 0, "online", "parallel")], 1, controller=ctl, planner=ref, name="custom")
+    scripted = _run(tmp_path, [Episode("home", 0, "scripted", "parallel")], 1, controller=ctl, name="ref")
+    (a,), (b,) = online.values(), scripted.values()
+    assert [x["answer"] for x in a["repairs"]] == [x["answer"] for x in b["repairs"]]
+    assert a["repairs"][0]["accepted"] and a["repairs"][0]["decision"] == "repair"

@@ -7,7 +7,7 @@ The Rust core lives in ``guidefetch._core``; ``guidefetch.sim`` steps the worlds
 The research API (``docs/API.md``): :class:`Experiment` → :meth:`Experiment.run` → :class:`Run`
 (``records``, ``tables()``, ``summary()``), :func:`load_run`; typed configurations
 :class:`GateConfig`, :class:`ControllerConfig`, :class:`LLMConfig`; plan sources
-:class:`PlanRequest`, :class:`Planner`, :class:`FunctionPlanner`, :class:`ScriptedPlanner`,
+:class:`PlanRequest`, :class:`RepairRequest`, :class:`Planner`, :class:`FunctionPlanner`, :class:`ScriptedPlanner`,
 :class:`LLMPlanner`; scenes from files, :class:`Scene` (``docs/SCENES.md``). They are imported on
 first use, so ``import guidefetch`` stays light.
 """
@@ -41,6 +41,7 @@ if TYPE_CHECKING:
     from guidefetch.planners import Planner as Planner
     from guidefetch.planners import PlanRequest as PlanRequest
     from guidefetch.planners import RegistryView as RegistryView
+    from guidefetch.planners import RepairRequest as RepairRequest
     from guidefetch.planners import ScriptedPlanner as ScriptedPlanner
     from guidefetch.scenes.scene import Scene as Scene
     from guidefetch.sim.backends.warp.settings import WarpSettings as WarpSettings
@@ -53,7 +54,8 @@ _LAZY = {
     "Experiment": "guidefetch.api", "Run": "guidefetch.api", "load_run": "guidefetch.api",
     "GateConfig": "guidefetch.configs", "LLMConfig": "guidefetch.configs",
     "ControllerConfig": "guidefetch.sim.control.controllers",
-    "PlanRequest": "guidefetch.planners", "Planner": "guidefetch.planners", "FunctionPlanner": "guidefetch.planners",
+    "PlanRequest": "guidefetch.planners", "RepairRequest": "guidefetch.planners",
+    "Planner": "guidefetch.planners", "FunctionPlanner": "guidefetch.planners",
     "ScriptedPlanner": "guidefetch.planners", "LLMPlanner": "guidefetch.planners",
     "RegistryView": "guidefetch.planners",
     "Scene": "guidefetch.scenes.scene",

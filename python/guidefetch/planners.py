@@ -48,11 +48,13 @@ from typing import TYPE_CHECKING, Any
 
 from guidefetch.errors import ConfigError, PlannerError
 from guidefetch.llm.config import ClientConfig
+from guidefetch.repairs import RepairRequest  # re-exported: a planner answers plan and repair requests
 
 if TYPE_CHECKING:
     from guidefetch.plans import PlanOutcome
 
-__all__ = ["FunctionPlanner", "LLMPlanner", "PlanRequest", "Planner", "PlannerLike", "RegistryView", "RobotView",
+__all__ = ["FunctionPlanner", "LLMPlanner", "PlanRequest", "Planner", "PlannerLike", "RegistryView", "RepairRequest",
+           "RobotView",
            "ScriptedPlanner", "as_planner"]
 
 SCRIPTED, ONLINE = "scripted", "online"
@@ -232,8 +234,11 @@ class ScriptedPlanner(Planner):
 
     def __call__(self, request: PlanRequest) -> str:
         from guidefetch import _core
+        from guidefetch.repairs import RepairRequest, scripted_repair
         from guidefetch.vocab import AUTO
 
+        if isinstance(request, RepairRequest):      # a repair (--replan): the reference repair policy
+            return scripted_repair(request)
         if request.schedule == AUTO:
             from guidefetch.schedule_choice import scripted_auto_plan
 

@@ -96,6 +96,8 @@ _V1: list[tuple[str, pl.DataType | type[pl.DataType], bool]] = [
     ("schedule_choice.chosen", pl.Utf8, True),
     ("schedule_choice.reference", pl.Utf8, True),
     *[(f"schedule_choice.estimated_makespan_s.{s}", pl.Float64, True) for s in SCHEDULE_ORDER],
+    # --replan K: the episode's repairs (0 where none was asked; runner/repair.py)
+    ("repairs", pl.Int64, False),
     ("timings.wall_s", pl.Float64, False),
     ("timings.plan_s", pl.Float64, False),
     ("code_version", pl.Utf8, False),
@@ -269,6 +271,8 @@ def _extract_v1(rec: dict, where: str) -> dict:
             value = None  # no lift measurement (plan-invalid or failed before grasp)
         elif col.startswith("schedule_choice.") and rec.get("schedule_choice") is None:
             value = None  # a fixed schedule: no choice
+        elif col == "repairs":
+            value = len(rec.get("repairs") or [])  # absent: no repair asked
         else:
             value = _get(rec, tuple(col.split(".")))
         if value is _MISSING:

@@ -440,9 +440,13 @@ def table2(df: pl.DataFrame, provenance: str, *, seed: int = DEFAULT_SEED,
             f"{int(CONFIDENCE * 100)}% interval [{fnum(o['reduction_ci_lo_s'])}, {fnum(o['reduction_ci_hi_s'])}] s "
             f"({n_resamples} resamples, seed {seed}), sign-flip p {fp(o['sign_flip_p'])} "
             f"({'exact' if o['sign_flip_exact'] else f'{n_draws} draws'}).")
+    notes = [note]
+    if "repairs" in g.columns and int(g["repairs"].sum()):
+        notes.append(f"{int((g['repairs'] > 0).sum())} episodes were repaired (--replan): their makespans count "
+                     "mission time only; planning a repair is off the mission clock (repairs[].latency_s).")
     return Table(f"table2_makespan_{provenance}",
                  f"Common-success timing and total robot distance ({provenance} plans). Ratio is Seq. "
-                 "makespan divided by Par. makespan; distance sums all active robots.", frame, disp, [note])
+                 "makespan divided by Par. makespan; distance sums all active robots.", frame, disp, notes)
 
 
 # ---------------------------------------------------------------- Table 3

@@ -508,7 +508,8 @@ def _write(ex, be, items, plans, backend, version, worlds, t0, repairs=None) -> 
 def _repairs(ex, be, items, plans, gates, planner, client):
     """The batch's repair step (``runner/repair.py``): each world's plan source answers its repairs
     (the scripted reference policy, the built-in LLM of ``client``, or ``planner``)."""
-    from guidefetch.runner.repair import ObservationNoise, Repairs, scripted_repair
+    from guidefetch.repairs import scripted_repair
+    from guidefetch.runner.repair import ObservationNoise, Repairs
 
     llm = None
 
@@ -516,7 +517,7 @@ def _repairs(ex, be, items, plans, gates, planner, client):
         nonlocal llm
         e = items[w].e
         if e.provenance == "scripted":
-            return scripted_repair(request, float(gates["tilt_max_deg"]))
+            return scripted_repair(request)
         if planner is not None:
             return planner(request)
         if llm is None:
