@@ -30,6 +30,10 @@ def test_a_gripper_that_never_closes_is_repaired_k_times_then_fails(tmp_path):
         assert [x["attempt"] for x in reps] == [1, 2]
         assert all(x["decision"] == "repair" and x["accepted"] and x["trigger"]["failed"][0]["skill"] == "grasp"
                    for x in reps)
+        # each repair's grasp was re-aligned when its re-staging ended (a second, seeded look)
+        approach = [t["time_s"] for t in r["mode_transitions"] if t["robot"] == "fetcher" and t["mode"] == "APPROACH"]
+        assert [round(x["realigned_to"]["time_s"], 6) for x in reps] == [round(t, 6) for t in approach[1:]]
+        assert all(x["realigned_to"] != x["trigger"]["object_observed"] for x in reps)
         grasps = [a for a in r["actions"] if a["skill"] == "grasp"]
         assert [a["state"] for a in grasps] == ["failed", "failed", "failed"]
         assert grasps[1]["id"].endswith("-r1") and grasps[2]["id"].endswith("-r2")

@@ -168,6 +168,7 @@ pub struct Executor {
     w_attempts: Vec<u32>,
     w_feedback: Vec<Option<Feedback>>,
     w_last_row: Vec<[f64; NFIELD]>,
+    w_z0_at_approach: Vec<bool>,
     w_ids: Vec<[String; 3]>,
 
     commands: Commands,
@@ -251,6 +252,7 @@ impl Executor {
             w_attempts: vec![0; nworld],
             w_feedback: vec![None; nworld],
             w_last_row: vec![[0.0; NFIELD]; nworld],
+            w_z0_at_approach: vec![false; nworld],
             w_ids: worlds.iter().map(|s| [s.pickup_id.to_string(), s.final_id.to_string(), s.object_id.to_string()]).collect(),
             commands: Commands {
                 mode: vec![Mode::Parked as i32; nrb],

@@ -182,6 +182,10 @@ impl Executor {
             Mode::Stage => {
                 self.rb_phase_frames[rb] += 1;
                 if self.rb_phase_frames[rb] >= self.stage_frames {
+                    if self.w_z0_at_approach[w] {
+                        self.w_z0[w] = row[field::OBJECT_Z];
+                        self.w_z0_at_approach[w] = false;
+                    }
                     self.set_mode(w, r, Mode::Approach, -1, t);
                 }
                 Event::None
@@ -379,8 +383,11 @@ impl Executor {
                 Skill::Move => self.set_mode(w, r, Mode::Move, route, t),
                 Skill::Carry => self.set_mode(w, r, Mode::Carry, route, t),
                 Skill::Grasp => {
-                    // rise is measured from the object height at grasp start
+                    // rise is measured from the object height at grasp start; a repair's grasp
+                    // measures it when its STAGE ends, once the re-opened jaw has let the object
+                    // settle (it may still be held above its support at the failure)
                     self.w_z0[w] = row[field::OBJECT_Z];
+                    self.w_z0_at_approach[w] = self.w_attempts[w] > 0;
                     self.w_peak_rise_m[w] = f64::NEG_INFINITY;
                     self.w_hold[w] = HoldWindow::default();
                     // measurements, trace and window gates are those of this attempt (a repair's

@@ -213,6 +213,10 @@ def replay(rec: dict):
     from guidefetch.runner.store import Episode
     from guidefetch.sim.backends.cpu import CpuBackend
     from guidefetch.sim.backends.stepping import SAME_RECORDS, Stepper
+
+    if (rec.get("config") or {}).get("replan"):
+        raise ValueError(f"{rec.get('episode_id')}: a run with repairs (config.replan) is not re-run here: "
+                         "the repairs' answers are not replayed")
     from guidefetch.sim.control.controllers import ControllerConfig
 
     cfg = rec["config"]

@@ -462,7 +462,7 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
         ex.replan = replan
         repairs = _repairs(ex, be, items, plans, gates, planner, client)
     commands = ex.commands()
-    stepper = Stepper(be, ex, stepping)
+    stepper = Stepper(be, ex, stepping, resolve=None if repairs is None else repairs.resolve)
     physics0 = getattr(be, "physics_s", 0.0)          # the loop's physics, stabilization left out
     written = np.zeros(len(eps), dtype=bool)
     bar = tqdm(total=len(eps), unit="ep", desc=f"{backend_name} x{len(eps)}", disable=not progress,
@@ -470,9 +470,11 @@ def _simulate(items, plans, gates, controller, backend_name, version, progress, 
     ticks = physics_ticks = 0
     t_ep0 = time.perf_counter()
     while True:
-        _, commands, phys = stepper.tick(commands)
-        if repairs is not None and repairs.resolve():     # before the next tick: planning is off the clock
-            commands = ex.commands()
+        snap, commands, phys = stepper.tick(commands)
+        if repairs is not None:
+            if repairs.resolve():       # before the next tick: planning is off the mission clock
+                commands = ex.commands()
+            repairs.realign_due(commands, snap)
         physics_ticks += bool(phys.any())
         ticks += 1
         finished = ~commands["active"] & ~written

@@ -13,9 +13,11 @@ runner then, before the next tick (planning is off the mission clock):
    its prompt is built from the plan prompt of the episode's scene and schedule);
 3. validates the answer against the mission state (``_core.validate_repair``: rules
    ``repair.*`` and every plan rule on the effective plan) and compiles it;
-4. resumes the world with the compiled plan (``Executor.apply_repair``) and re-aligns the arm to
-   the observed handle pose where the repair grasps again, or gives up (an empty answer, a
-   rejected one, or a planner error) and the world ends failed.
+4. resumes the world with the compiled plan (``Executor.apply_repair``), or gives up (an empty
+   answer, a rejected one, or a planner error) and the world ends failed. A repair's grasp
+   re-opens the jaw and re-stages from where the arm is (``restage``); when its STAGE ends, the
+   object is observed again (the object has settled once the jaw opened) and the arm re-aligned to
+   that observed handle pose (``realign``, :meth:`Repairs.realign_due`), then it grasps again.
 
 Every repair goes into the record's ``repairs``: trigger, answer, its normalized plan, validation,
 the compiled action ids, and planning latency (not mission time).
@@ -32,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from guidefetch import _core
-from guidefetch.errors import ConfigError
+from guidefetch.errors import ConfigError, GuideFetchError
 from guidefetch.repairs import RepairRequest, quat_tilt_deg, quat_yaw, repair_messages, repair_schema
 
 
@@ -66,19 +68,25 @@ class Repairs:
         self.gates = gates
         self.labels = labels
         self.log: list[list[dict]] = [[] for _ in episodes]
+        self.pending: dict[int, dict] = {}      # repaired worlds to re-align when their APPROACH starts
 
-    def observe(self, w: int, fb: dict) -> dict:
-        """The robots' poses and the object's observed pose (seeded by episode and attempt)."""
-        e = self.episodes[w]
-        rng = np.random.default_rng([zlib.crc32(e.id.encode()), int(fb["attempt"])])
-        p = np.asarray(fb["object_pose"], dtype=float)
+    def _noisy(self, w: int, pose, attempt: int, look: int) -> dict:
+        """The observed pose of a true pose ``[x, y, z, qw, qx, qy, qz]``: position and heading with
+        the seeded noise (seeded by episode, attempt and ``look``: 0 the feedback, 1 the re-alignment);
+        the tilt as it is (docs/SIM.md, "Repair feedback")."""
+        rng = np.random.default_rng([zlib.crc32(self.episodes[w].id.encode()), attempt, look])
+        p = np.asarray(pose, dtype=float)
         d = rng.normal(0.0, self.noise.pos_sigma_m, 3)
         dyaw = float(rng.normal(0.0, self.noise.yaw_sigma_rad))
+        return {"x": float(p[0] + d[0]), "y": float(p[1] + d[1]), "z": float(p[2] + d[2]),
+                "yaw": float(quat_yaw(p[3:]) + dyaw), "tilt_deg": float(quat_tilt_deg(p[3:]))}
+
+    def observe(self, w: int, fb: dict) -> dict:
+        """The feedback with the robots' poses and the object's observed pose in place of the true one."""
         yaws = self.be.robot_yaw(w)
         robots = {r: {"x": float(xy[0]), "y": float(xy[1]), "yaw": float(yaws[i])}
                   for i, (r, xy) in enumerate(zip(_core.ROBOTS, fb["robots_xy"]))}
-        observed = {"x": float(p[0] + d[0]), "y": float(p[1] + d[1]), "z": float(p[2] + d[2]),
-                    "yaw": float(quat_yaw(p[3:]) + dyaw), "tilt_deg": float(quat_tilt_deg(p[3:]))}
+        observed = self._noisy(w, fb["object_pose"], int(fb["attempt"]), 0)
         return {k: v for k, v in fb.items() if k not in ("object_pose", "robots_xy")} | {
             "robots": robots, "object_observed": observed}
 
@@ -118,19 +126,45 @@ class Repairs:
             out = json.loads(_core.validate_repair(text, json.dumps(plan), json.dumps(fb), req.scene, req.schedule))
             entry |= {"decision": out["decision"], "accepted": out["accepted"], "errors": out["errors"],
                       "plan": out["plan"]}
+            loaded = False
             if out["decision"] == "repair" and out["accepted"]:
                 compiled = out["compiled"]
-                self.ex.apply_repair(w, json.dumps(compiled))
+                try:
+                    self.ex.apply_repair(w, json.dumps(compiled))
+                    loaded = True
+                except GuideFetchError as exc:       # the executor's loader refused it (rules execute.*)
+                    entry |= {"accepted": False, "errors": list(out["errors"]) + [
+                        {"rule": v.get("rule", "execute"), "message": v.get("message", str(exc))}
+                        for v in (getattr(exc, "violations", None) or [{"message": str(exc)}])]}
+            if loaded:
                 self.current[w] = compiled
                 entry["actions"] = [a["id"] for a in compiled["actions"]]
                 states = {a["id"]: a["state"] for a in fb["actions"]}
                 if any(a["skill"] == "grasp" and states.get(a["id"]) is None for a in compiled["actions"]):
-                    o = fb["object_observed"]
-                    self.be.realign(w, (o["x"], o["y"], o["z"]), o["yaw"])
+                    self.be.restage(w)          # STAGE from where the arm is; realigned as APPROACH starts
+                    self.pending[w] = entry
             else:
                 entry["actions"] = None
                 self.ex.apply_repair(w, None)
         self.log[w].append(entry)
+
+    def realign_due(self, commands: dict, snapshot: np.ndarray) -> None:
+        """Re-align the repaired worlds whose grasp has re-opened and re-staged (its fetcher enters
+        APPROACH with the next tick) to the object as observed now: its pose in the last row of
+        ``snapshot`` with the seeded noise (seeded by episode, attempt and this second look)."""
+        from guidefetch.vocab import SNAPSHOT_FIELDS, Mode
+
+        if not self.pending:
+            return
+        f = {n: i for i, n in enumerate(SNAPSHOT_FIELDS)}
+        for w in [w for w in self.pending if int(commands["mode"][w, 1]) == int(Mode.APPROACH)]:
+            entry = self.pending.pop(w)
+            row = snapshot[w, -1]
+            pose = [float(row[f[k]]) for k in ("object_x", "object_y", "object_z", "object_qw", "object_qx",
+                                                "object_qy", "object_qz")]
+            o = self._noisy(w, pose, int(entry["attempt"]), 1)
+            self.be.realign(w, (o["x"], o["y"], o["z"]), o["yaw"])
+            entry["realigned_to"] = o | {"time_s": float(row[f["time_s"]])}
 
 
 def check_replan(replan: Any) -> int:

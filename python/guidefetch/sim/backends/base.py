@@ -62,8 +62,11 @@ class Backend(Protocol):
     def robot_yaw(self, world: int) -> tuple[float, float]:
         """The guider's and the fetcher's headings (rad) of ``world`` now (a repair's feedback)."""
 
+    def restage(self, world: int) -> None:
+        """A repair's grasp: ``world``'s STAGE blends from the arm's current target."""
+
     def realign(self, world: int, object_xyz, object_yaw: float) -> None:
-        """Re-align ``world``'s arm for a repair's grasp to an upright cup at ``object_xyz`` with
-        heading ``object_yaw`` (the observed pose), staged from the arm's current target."""
+        """Re-align ``world``'s arm, once re-staged, to an upright cup at ``object_xyz`` with heading
+        ``object_yaw`` (the observed pose): the approach, grasp and lift keyframes."""
 
     # Path lengths are not a backend concern: the Rust executor measures them from the snapshots.

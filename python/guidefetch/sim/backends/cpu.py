@@ -187,21 +187,27 @@ class CpuBackend:
         """The guider's and the fetcher's headings (rad) of ``world`` now."""
         return float(self.transport["guider"].yaw[world]), float(self.transport["fetcher"].yaw[world])
 
+    def restage(self, world: int) -> None:
+        """A repair's grasp re-stages from where the arm is: its STAGE blends from the arm target
+        of the last tick (into ``controllers.K_STOW``) to the stage pose."""
+        w = int(world)
+        self.alignment.keys[w, controllers.K_STOW] = self.ctrl[w, self.ix.arm_act]
+
     def realign(self, world: int, object_xyz, object_yaw: float) -> None:
-        """Re-align ``world``'s arm for a repair's grasp: keyframes solved from the base pose the
-        fetcher holds now to the handle of an upright object at ``object_xyz`` with heading
-        ``object_yaw`` (the observed pose), staged from the arm's current target instead of the
-        stow pose (``controllers.K_STOW``), so re-staging moves from where the arm is."""
+        """Re-align ``world``'s arm for a repair's grasp once it has re-staged: the approach, grasp
+        and lift keyframes solved from the base pose the fetcher holds to the handle of an upright
+        object at ``object_xyz`` with heading ``object_yaw`` (the observed pose); the stow and stage
+        keyframes stay, so the approach starts where the arm is."""
         from guidefetch.sim.control.ik import handle_pose_of
 
         w = int(world)
-        current = self.ctrl[w, self.ix.arm_act].copy()
+        keep = self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]].copy()
         self.alignment.handle_pos[w], self.alignment.handle_mat[w] = handle_pose_of(np.asarray(object_xyz, float),
                                                                                     float(object_yaw))
         tr = self.transport["fetcher"]
         pos = np.array([[tr.xy[w, 0], tr.xy[w, 1], self.root_z["fetcher"]]])
         self.alignment.solve(np.array([w]), pos, controllers.yaw_to_quat(tr.yaw[[w]]))
-        self.alignment.keys[w, controllers.K_STOW] = current
+        self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]] = keep
 
     def route_end_xy(self) -> np.ndarray:
         return self.routes.end_xy

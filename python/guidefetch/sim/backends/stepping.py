@@ -162,8 +162,10 @@ class Stepper:
     (``be.jump``), then ticks the released window group (module doc). ``kinematic_ticks``: the
     ticks the core ran that way."""
 
-    def __init__(self, be, ex, stepping: str, schedule: EventSchedule | None = None):
+    def __init__(self, be, ex, stepping: str, schedule: EventSchedule | None = None,
+                 resolve: Callable[[], int] | None = None):
         self.be, self.ex = be, ex
+        self.resolve = resolve      # answers waiting worlds (replanning): called after the core's jump
         self.jump = stepping == "jump"
         if stepping == "jump" and not hasattr(be, "jump"):
             from guidefetch.errors import ConfigError, argument
@@ -185,6 +187,8 @@ class Stepper:
             run = commands["active"] & ~in_window(commands)
             if run.any():
                 self.kinematic_ticks += int(self.be.jump(self.ex, run).sum())
+                if self.resolve is not None:
+                    self.resolve()      # a world suspended in the jump waits for no window tick
                 commands = self.ex.commands()
             adv, phys = self.schedule.plan(commands)
             if not phys.any():       # every world ended, or ended its window and ran to its end

@@ -469,25 +469,33 @@ class WarpBackend:
         yaw = self.t_yaw.numpy()[int(world)]
         return float(yaw[0]), float(yaw[1])
 
-    def realign(self, world: int, object_xyz, object_yaw: float) -> None:
-        """A repair's re-alignment, as ``CpuBackend.realign``: keyframes solved on the host from the
-        base pose reached to the handle of an upright cup at the observed pose, staged from the arm
-        target of the last tick (the control law ``controllers.arm_targets`` of its mode and time),
-        and sent up in place."""
-        from guidefetch.sim.control.ik import handle_pose_of
-
+    def restage(self, world: int) -> None:
+        """As ``CpuBackend.restage``: the arm target of the last tick (the control law
+        ``controllers.arm_targets`` of its mode and time, as the tick kernel computed it) becomes
+        the stow keyframe the repair's STAGE blends from; sent up in place."""
         w = int(world)
         c = self._cmd_np
         mode = np.array([int(c["mode"][w, 1])])
         elapsed = np.array([float(c["elapsed"][w, 1])])
         current, _ = controllers.arm_targets(mode, elapsed, self.alignment.keys[[w]], self.exec_cfg or {},
                                              self.grasp_cfg.close_s, self.jaw_open_rad, constants.GRIPPER_RANGE_RAD[1])
+        self.alignment.keys[w, controllers.K_STOW] = current[0]
+        self.arm_key.assign(self.alignment.keys)
+
+    def realign(self, world: int, object_xyz, object_yaw: float) -> None:
+        """As ``CpuBackend.realign``: the approach, grasp and lift keyframes solved on the host from
+        the base pose reached to the handle of an upright cup at the observed pose (stow and stage
+        kept), sent up in place."""
+        from guidefetch.sim.control.ik import handle_pose_of
+
+        w = int(world)
+        keep = self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]].copy()
         self.alignment.handle_pos[w], self.alignment.handle_mat[w] = handle_pose_of(np.asarray(object_xyz, float),
                                                                                     float(object_yaw))
         xy, yaw = self.t_xy.numpy()[[w], 1], self.t_yaw.numpy()[[w], 1]
         pos = np.column_stack([xy, np.full(1, self.root_z["fetcher"])])
         self.alignment.solve(np.array([w]), pos, controllers.yaw_to_quat(yaw))
-        self.alignment.keys[w, controllers.K_STOW] = current[0]
+        self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]] = keep
         self.arm_key.assign(self.alignment.keys)
 
     def align(self, fetcher_mode: np.ndarray) -> None:
