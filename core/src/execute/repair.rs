@@ -142,7 +142,8 @@ impl Executor {
             Gate::HoldSeparation => (fin(h.min_separation_m), c.separation_min_m, "separation_min_m"),
             Gate::HoldTilt => (fin(h.max_tilt_deg), c.tilt_max_deg, "tilt_max_deg"),
             Gate::HoldGraspReference => (fin(h.max_grasp_ref_distance_m), c.grasp_ref_distance_max_m, "grasp_ref_distance_max_m"),
-            Gate::EpisodeTimeout | Gate::SnapshotNonFinite | Gate::PlanInvalid => (None, f64::NAN, "none"),
+            // episode-level gates never suspend; a gate added without a reading here reports none
+            _ => (None, f64::NAN, "none"),
         };
         GateReading { gate: g.id(), measurement, threshold, threshold_field }
     }
