@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from fake_llm_server import FakeLLMServer
 from guidefetch import _core
+from guidefetch.errors import ConfigError
 from guidefetch.planners import FunctionPlanner, RepairRequest
 from guidefetch.runner.batch import RunGroup, run_groups
 from guidefetch.runner.store import Episode, RecordStore
@@ -138,3 +141,17 @@ def test_scripted_planner_as_a_custom_planner_answers_repairs_with_the_reference
     (a,), (b,) = online.values(), scripted.values()
     assert [x["answer"] for x in a["repairs"]] == [x["answer"] for x in b["repairs"]]
     assert a["repairs"][0]["accepted"] and a["repairs"][0]["decision"] == "repair"
+
+
+def test_registered_realignment_keeps_the_first_alignment(tmp_path):
+    """repair_align="registered" (the ablation): the repair's grasp aims at the registered pose
+    again, so no second look is taken, and the run's configuration says so."""
+    eps = [Episode("home", 0, "scripted", "parallel")]
+    ctl = ControllerConfig(fault_gripper_never_closes=True)
+    run_groups([RunGroup(eps, tmp_path / "reg", 1.0, 1, "registered")], progress=False, controller=ctl)
+    (r,) = RecordStore(tmp_path / "reg").read()
+    assert r["config"]["observation"]["realign"] == "registered"
+    (rep,) = r["repairs"]
+    assert rep["accepted"] and rep["realigned_to"] is None
+    with pytest.raises(ConfigError, match="repair_align"):
+        run_groups([RunGroup(eps, tmp_path / "bad", 1.0, 1, "nowhere")], progress=False)

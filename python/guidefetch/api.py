@@ -213,6 +213,9 @@ class Experiment:
         Repairs allowed per episode (0, the default, is the paper's protocol: a failed gate ends
         the episode). With ``K > 0`` a failed gate suspends its branch and the episode's plan source
         answers a repair request (docs/ARCHITECTURE.md, "Repairs").
+    repair_align:
+        What a repair's grasp aims at once re-staged: ``"observed"`` (default: a second look at the
+        object) or ``"registered"`` (the registered pose, as the first grasp: a plain retry).
     threads:
         CPU backend threads (default: all cores).
     warp:
@@ -233,6 +236,7 @@ class Experiment:
                  stepping: str | None = None,
                  perturbation_scale: float = 1.0,
                  replan: int = 0,
+                 repair_align: str = "observed",
                  threads: int | None = None,
                  warp: WarpSettings | None = None):
         from guidefetch.sim.backends.stepping import check_stepping, default_stepping
@@ -240,7 +244,8 @@ class Experiment:
 
         self._args = dict(scenes=scenes, seeds=seeds, schedules=schedules, provenance=provenance, planner=planner,
                           backend=backend, gates=gates, controller=controller, llm=llm, stepping=stepping,
-                          perturbation_scale=perturbation_scale, replan=replan, threads=threads, warp=warp)
+                          perturbation_scale=perturbation_scale, replan=replan, repair_align=repair_align,
+                          threads=threads, warp=warp)
         from guidefetch.scenes.scene import known_scenes
 
         known = list(known_scenes())
@@ -291,6 +296,9 @@ class Experiment:
         from guidefetch.runner.repair import check_replan
 
         self.replan = check_replan(replan)
+        from guidefetch.runner.repair import ObservationNoise
+
+        self.repair_align = ObservationNoise(realign=repair_align).realign      # ConfigError naming it
         if threads is not None:
             if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
                 raise ConfigError(f"{argument('threads')}: expected an integer >= 1 (or None: all cores), "
@@ -338,7 +346,7 @@ class Experiment:
                 "provenance": list(self.labels), "backend": self.backend, "gates": self.gates.to_json(),
                 "controller": self.controller.to_json(), "llm": self.plan_source(), "stepping": self.stepping,
                 "perturbation_scale": self.perturbation_scale, "episodes": len(self.episodes)} | (
-                    {"replan": self.replan} if self.replan else {})
+                    {"replan": self.replan, "repair_align": self.repair_align} if self.replan else {})
 
     def __repr__(self) -> str:
         seeds = (f"{self.seeds[0]}..{self.seeds[-1]}"
@@ -359,6 +367,8 @@ class Experiment:
             parts.append(f"perturbation_scale={self.perturbation_scale:g}")
         if self.replan:
             parts.append(f"replan={self.replan}")
+        if self.repair_align != "observed":
+            parts.append(f"repair_align={self.repair_align!r}")
         return f"Experiment({', '.join(parts)})"
 
     def default_out(self) -> Path:
@@ -392,7 +402,7 @@ class Experiment:
             batch = run_batch(self.episodes, path, backend=self.backend, resume=resume, llm_config=self.llm,
                               controller=self.controller, gate_overrides=self.gates.to_json(), progress=progress,
                               backend_kw=kw, perturbation_scale=self.perturbation_scale, stepping=self.stepping,
-                              planner=self.planner, replan=self.replan)
+                              planner=self.planner, replan=self.replan, repair_align=self.repair_align)
         except KeyboardInterrupt:
             n = len(RecordStore(path).read()) if (path / "records.jsonl").is_file() else 0
             print(f"interrupted: {n} finished episode(s) are kept in {path}; "

@@ -10,7 +10,8 @@ import json
 FLAGS = {"scenes": "--scenes", "seeds": "--seeds", "schedules": "--schedules", "provenance": "--provenance",
          "backend": "--backend", "stepping": "--stepping", "perturbation_scale": "--perturbation-scale",
          "threads": "--threads", "warp": "--warp", "out": "--out", "Experiment.run(out)": "--out",
-         "resume=True": "--resume", "replan": "--replan"}
+         "resume=True": "--resume", "replan": "--replan",
+         "repair_align": "--repair-align"}
 
 
 def add_parser(sub) -> None:
@@ -43,6 +44,9 @@ def add_parser(sub) -> None:
                    help="repairs per episode: with K > 0 a failed gate suspends its branch and the plan source "
                         "answers a repair request (the scripted reference policy for scripted plans); 0 (default): "
                         "a failed gate ends the episode, as in the paper")
+    p.add_argument("--repair-align", default="observed", choices=["observed", "registered"],
+                   help="with --replan: what a repair's grasp aims at once re-staged: 'observed' (a second, "
+                        "noisy look at the object) or 'registered' (the registered pose, as the first grasp)")
     p.add_argument("--stepping", default=None, choices=["jump", "event", "full"],
                    help="'event': physics only in the manipulation windows, every other phase computed "
                         "kinematically; 'jump': as 'event', with the kinematic ticks run by the core from one "
@@ -100,6 +104,7 @@ def _run(args) -> int:
                      backend=args.backend, gates=gates, controller=ControllerConfig(gait=args.gait),
                      llm=LLMConfig.from_env(**llm), stepping=args.stepping,
                      perturbation_scale=args.perturbation_scale, replan=args.replan,
+                     repair_align=args.repair_align,
                      threads=args.threads if args.backend == "cpu" else None,
                      warp=parse_settings(args.warp) if args.warp is not None else None)
     result = exp.run(args.out, resume=args.resume, progress=not args.no_progress)

@@ -139,13 +139,14 @@ class RunGroup:
     out_dir: Path
     perturbation_scale: float = 1.0
     replan: int = 0
+    repair_align: str = "observed"
 
 
 def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "cpu", resume: bool = False,
               llm_config=None, controller: ControllerConfig | None = None,
               gate_overrides: dict | None = None, progress: bool = True, backend_kw: dict | None = None,
               perturbation_scale: float = 1.0, stepping: str | None = None, planner=None,
-              replan: int = 0) -> dict:
+              replan: int = 0, repair_align: str = "observed") -> dict:
     """Run ``episodes`` as one batch into ``out_dir``; return a summary dict.
 
     ``perturbation_scale`` multiplies the paper's perturbation bounds (``sim/model/perturb.py``); 1 is
@@ -157,8 +158,9 @@ def run_batch(episodes: list[Episode], out_dir: str | Path, *, backend: str = "c
     (used as is) or a dict of its fields (resolved with the environment, as the CLI does).
     ``planner``: the plan source of the ``online`` episodes (``guidefetch.planners``; None: the
     LLM of ``llm_config``). ``replan``: repairs per episode (0: a failed gate ends it;
-    ``runner/repair.py``)."""
-    group = RunGroup(list(episodes), Path(out_dir), float(perturbation_scale), int(replan))
+    ``runner/repair.py``); ``repair_align``: ``"observed"`` or ``"registered"``
+    (``runner.repair.ObservationNoise.realign``)."""
+    group = RunGroup(list(episodes), Path(out_dir), float(perturbation_scale), int(replan), repair_align)
     return run_groups([group], backend=backend, resume=resume, llm_config=llm_config, controller=controller,
                       gate_overrides=gate_overrides, progress=progress, backend_kw=backend_kw, stepping=stepping,
                       planner=planner)[0]
@@ -244,7 +246,8 @@ def run_groups(groups: list[RunGroup], *, backend: str = "cpu", resume: bool = F
             if g.replan:                # replanning on (absent: 0, the paper's protocol)
                 from guidefetch.runner.repair import ObservationNoise, check_replan
 
-                config |= {"replan": check_replan(g.replan), "observation": ObservationNoise().to_json()}
+                config |= {"replan": check_replan(g.replan),
+                           "observation": ObservationNoise(realign=g.repair_align).to_json()}
             from guidefetch.scenes.scene import scene_origins
 
             scenes = scene_origins(e.scene for e in episodes)
@@ -357,6 +360,7 @@ LEGACY_CONFIG: dict[tuple[str, ...], object] = {
     ("stepping",): "full",              # before stepping modes existed: it stepped in full
     ("llm", "protocol"): _DERIVED,      # before the protocol was named (attempts and schema say it)
     ("llm", "templates"): "rotated",    # before held-out templates could be chosen
+    ("observation", "realign"): "observed",     # before a repair's re-alignment could be ablated
 }
 
 
@@ -530,4 +534,5 @@ def _repairs(ex, be, items, plans, gates, planner, client):
 
     labels = ["scripted" if it.e.provenance == "scripted" else it.e.source for it in items]
     return Repairs(ex, be, [it.e for it in items], [plans[it.e.key].compiled for it in items], source,
-                   ObservationNoise(), gates, labels)
+                   ObservationNoise(), gates, labels,
+                   [str((it.config.get("observation") or {}).get("realign", "observed")) for it in items])

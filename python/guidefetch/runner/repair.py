@@ -37,6 +37,8 @@ from guidefetch import _core
 from guidefetch.errors import ConfigError, GuideFetchError
 from guidefetch.repairs import RepairRequest, quat_tilt_deg, quat_yaw, repair_messages, repair_schema
 
+REALIGN_MODES = ("observed", "registered")
+
 
 @dataclasses.dataclass(frozen=True)
 class ObservationNoise:
@@ -45,12 +47,24 @@ class ObservationNoise:
     error (Intel RealSense D435: RMS depth error below 2 % at 2 m, 40 mm) scaled with the square of
     range to the arm's working distance of 0.5 m: 40 mm x (0.5 / 2)^2 = 2.5 mm. Heading:
     ``yaw_sigma_rad`` is what that position noise gives for a heading read from two points one cup
-    diameter (60 mm) apart: sqrt(2) x 2.5 mm / 60 mm = 0.059 rad."""
+    diameter (60 mm) apart: sqrt(2) x 2.5 mm / 60 mm = 0.059 rad.
+
+    ``realign``: what a repair's grasp aims at once it has re-staged: ``"observed"`` (the default:
+    the handle of the cup as observed then) or ``"registered"`` (the registered handle pose, as the
+    first grasp: a plain retry, the ablation of the re-alignment)."""
 
     pos_sigma_m: float = 0.0025
     yaw_sigma_rad: float = 0.059
+    realign: str = "observed"
 
-    def to_json(self) -> dict[str, float]:
+    def __post_init__(self) -> None:
+        if self.realign not in REALIGN_MODES:
+            from guidefetch.errors import argument
+
+            raise ConfigError(f"{argument('repair_align')}: expected one of {', '.join(REALIGN_MODES)}, "
+                              f"found {self.realign!r}")
+
+    def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
@@ -59,7 +73,7 @@ class Repairs:
     ``plan`` with ``compiled``); ``source(world, request) -> text``: the plan source of each world."""
 
     def __init__(self, ex, be, episodes: list, compiled: list[str], source: Callable[[int, RepairRequest], str],
-                 noise: ObservationNoise, gates: dict, labels: list[str]):
+                 noise: ObservationNoise, gates: dict, labels: list[str], realign: list[str] | None = None):
         self.ex, self.be = ex, be
         self.episodes = episodes
         self.current = [json.loads(c) if c else None for c in compiled]
@@ -69,6 +83,7 @@ class Repairs:
         self.labels = labels
         self.log: list[list[dict]] = [[] for _ in episodes]
         self.pending: dict[int, dict] = {}      # repaired worlds to re-align when their APPROACH starts
+        self.realign = realign or [noise.realign] * len(episodes)     # per world: observed | registered
 
     def _noisy(self, w: int, pose, attempt: int, look: int) -> dict:
         """The observed pose of a true pose ``[x, y, z, qw, qx, qy, qz]``: position and heading with
@@ -142,7 +157,10 @@ class Repairs:
                 states = {a["id"]: a["state"] for a in fb["actions"]}
                 if any(a["skill"] == "grasp" and states.get(a["id"]) is None for a in compiled["actions"]):
                     self.be.restage(w)          # STAGE from where the arm is; realigned as APPROACH starts
-                    self.pending[w] = entry
+                    if self.realign[w] == "observed":
+                        self.pending[w] = entry
+                    else:                       # "registered": the first alignment's keyframes stay
+                        entry["realigned_to"] = None
             else:
                 entry["actions"] = None
                 self.ex.apply_repair(w, None)
