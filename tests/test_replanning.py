@@ -125,6 +125,7 @@ def test_fake_server_with_a_correct_repair_recovers_the_episode(tmp_path):
     (r,) = recs.values()
     (rep,) = r["repairs"]
     assert rep["accepted"] and rep["decision"] == "repair" and rep["source"] == "online"
+    assert rep["llm"]["model"] == "fake" and rep["llm"]["client"] == "openai" and rep["llm"]["latency_s"] >= 0
     assert rep["trigger"]["failed"][0]["gates"][0]["gate"] == "grasp.bilateral_contact"
     assert r["success"] and r["first_failed_gate"] is None and r["makespan_s"] > 0
 

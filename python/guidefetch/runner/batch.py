@@ -517,20 +517,27 @@ def _repairs(ex, be, items, plans, gates, planner, client):
     from guidefetch.repairs import scripted_repair
     from guidefetch.runner.repair import ObservationNoise, Repairs
 
-    llm = None
+    chat = None
 
     def source(w, request):
-        nonlocal llm
+        """The answer's text; for the built-in LLM also what the model said about it (the record's
+        ``repairs[].llm``: tokens, finish reason, structured-output mode, latency, retried errors)."""
+        nonlocal chat
         e = items[w].e
         if e.provenance == "scripted":
             return scripted_repair(request)
         if planner is not None:
             return planner(request)
-        if llm is None:
-            from guidefetch.planners import LLMPlanner
+        from guidefetch.llm.clients import Deadline, make_client
 
-            llm = LLMPlanner(client)
-        return llm(request)
+        if chat is None:
+            chat = make_client(client)
+        res = chat.chat([dict(m) for m in request.messages], dict(request.schema) if client.use_schema else None,
+                        client.max_tokens, Deadline(client.deadline_s))
+        return res.text, {"model": chat.model_id, "endpoint": getattr(chat, "endpoint", None), "client": chat.name,
+                          "structured_output": res.structured_output, "prompt_tokens": res.prompt_tokens,
+                          "completion_tokens": res.completion_tokens, "finish_reason": res.finish_reason,
+                          "latency_s": res.latency_s, "errors": res.errors}
 
     labels = ["scripted" if it.e.provenance == "scripted" else it.e.source for it in items]
     return Repairs(ex, be, [it.e for it in items], [plans[it.e.key].compiled for it in items], source,

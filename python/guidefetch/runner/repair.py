@@ -70,7 +70,8 @@ class ObservationNoise:
 
 class Repairs:
     """The repair step of one batch (module doc). ``items``: the batch's worlds (``episode``,
-    ``plan`` with ``compiled``); ``source(world, request) -> text``: the plan source of each world."""
+    ``plan`` with ``compiled``); ``source(world, request) -> text`` (or ``(text, llm)``, the model's
+    answer metadata for the record's ``repairs[].llm``): the plan source of each world."""
 
     def __init__(self, ex, be, episodes: list, compiled: list[str], source: Callable[[int, RepairRequest], str],
                  noise: ObservationNoise, gates: dict, labels: list[str], realign: list[str] | None = None):
@@ -125,13 +126,19 @@ class Repairs:
                                       schema=repair_schema(req.scene, req.schedule))
         t0 = time.perf_counter()
         error = None
+        meta = None
         try:
-            text = self.source(w, req)
+            answer = self.source(w, req)
+            text, meta = answer if isinstance(answer, tuple) else (answer, None)
+            if not isinstance(text, str):
+                raise TypeError(f"a planner answers a repair request with a str, found {type(text).__name__}")
         except Exception as exc:  # noqa: BLE001 - a planner's failure is recorded, and the episode gives up
             text, error = None, f"{type(exc).__name__}: {exc}"
         latency = time.perf_counter() - t0
         entry: dict[str, Any] = {"attempt": req.attempt, "trigger": fb, "source": self.labels[w],
                                  "answer": text if text is None else text[:65536], "latency_s": latency}
+        if meta is not None:
+            entry["llm"] = meta
         if error is not None or text is None:
             entry |= {"decision": "give_up", "accepted": False, "errors": [{"rule": "repair.planner_error",
                                                                          "message": error or "no answer"}],
