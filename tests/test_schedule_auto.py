@@ -13,12 +13,12 @@ from guidefetch.cli import main
 from guidefetch.llm.prompts import STRUCTURE_IN_WORDS, build_prompt
 from guidefetch.llm.schema import plan_json_schema
 from guidefetch.llm.templates import PARAPHRASES, TEMPLATES
+from guidefetch.plans import validate_auto
 from guidefetch.scenes.registry import polyline_length_m, route_waypoints, scene_geometry
 from guidefetch.schedule_choice import (
     estimated_makespans,
     manipulation_window_s,
     reference_schedule,
-    validate_auto,
 )
 from guidefetch.sim.control.controllers import ControllerConfig
 from test_llm_prompts import conforms

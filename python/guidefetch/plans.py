@@ -14,9 +14,11 @@ import time
 from dataclasses import dataclass, field
 
 from guidefetch import _core
-from guidefetch.vocab import AUTO, Gate
+from guidefetch.errors import PlanParseError, PlanValidationError
+from guidefetch.vocab import AUTO, SCHEDULES, Gate
 
-__all__ = ["MAX_TEXT_BYTES", "PlanOutcome", "attempt_texts", "capped_text", "validated_plan"]
+__all__ = ["MAX_TEXT_BYTES", "PlanOutcome", "attempt_texts", "capped_text", "validate_auto", "validate_text",
+           "validated_plan"]
 
 #: Longest plan or answer text a run record keeps (bytes): the parser reads no more
 #: (``parse.too_long``, ``core/src/plan.rs`` says why 64 KiB).
@@ -128,15 +130,43 @@ class PlanOutcome:
             | ({"schedule_choice": self.schedule_choice} if self.schedule_choice is not None else {})
 
 
+def validate_text(text: str, scene: str, schedule: str) -> dict:
+    """``_core.validate_plan`` verdict; a parse error raised by the core becomes a rejection."""
+    try:
+        verdict = json.loads(_core.validate_plan(text, scene, schedule))
+    except (PlanParseError, PlanValidationError) as e:
+        errors = e.violations or [{"rule": type(e).__name__, "message": str(e)}]
+        return {"accepted": False, "plan": None, "errors": errors, "notes": [], "levels": None}
+    verdict.setdefault("errors", [])
+    return verdict
+
+
+def validate_auto(text: str, scene: str) -> dict:
+    """The validator's verdict on ``text`` under both schedules, as one verdict (the keys of
+    ``validate_text``) plus ``schedule``: the schedule it is accepted under,
+    or, rejected under both, the one with fewer violations (a tie: the first of ``SCHEDULES``),
+    whose errors the verdict holds. Accepted under both is impossible for the paper's templates and
+    is refused."""
+    verdicts = {s: validate_text(text, scene, s) for s in SCHEDULES}
+    accepted = [s for s in SCHEDULES if verdicts[s]["accepted"]]
+    if len(accepted) > 1:
+        raise PlanValidationError(f"scene {scene!r}: a plan accepted under every schedule ({accepted}); "
+                                  "the schedule of an auto episode cannot be read from it")
+    sched = accepted[0] if accepted else min(SCHEDULES, key=lambda s: (len(verdicts[s]["errors"]),
+                                                                      SCHEDULES.index(s)))
+    return verdicts[sched] | {"schedule": sched}
+
+
 def validated_plan(raw: str, scene: str, schedule: str) -> PlanOutcome:
     """Parse → normalize → validate → compile, the same path for every plan source. ``schedule``
     ``auto``: validated under both schedules, the one it is accepted under is chosen
-    (:func:`guidefetch.schedule_choice.validate_auto`; ``schedule_choice`` holds it)."""
+    (:func:`validate_auto`; ``schedule_choice`` holds it)."""
     t0 = time.perf_counter()
     if schedule == AUTO:
-        from guidefetch.schedule_choice import choice_of, choose
+        from guidefetch.schedule_choice import choice_of
 
-        chosen, va = choose(raw, scene)
+        va = validate_auto(raw, scene)
+        chosen = va["schedule"]
         out = PlanOutcome(va["accepted"], raw, va.get("plan") if va["accepted"] else None, va.get("errors", []),
                           va.get("levels") if va["accepted"] else None,
                           _core.compile_plan(json.dumps(va["plan"]), chosen) if va["accepted"] else "",

@@ -37,20 +37,17 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from guidefetch.vocab import AUTO, SCHEDULES
-
-if TYPE_CHECKING:
-    from guidefetch.plans import PlanOutcome
 
 #: The robot speeds (m/s) of the default controller (``ControllerConfig``), used where no controller
 #: is given. This module is in the planning layer, below ``sim.control`` (docs/ARCHITECTURE.md,
 #: "Layers"), so it cannot read them there; ``tests/test_schedule_auto.py`` checks they are equal.
 DEFAULT_SPEEDS_MPS = {"guider": 0.22, "fetcher": 0.22}
 
-__all__ = ["AUTO", "WINDOW_KEYS", "choose", "complete_choice", "estimated_makespans", "manipulation_window_s",
-           "reference_schedule", "scripted_auto_plan", "validate_auto"]
+__all__ = ["AUTO", "WINDOW_KEYS", "complete_choice", "estimated_makespans", "manipulation_window_s",
+           "reference_schedule", "scripted_auto_plan"]
 
 #: the gate-configuration durations (s) that make up the manipulation window of the estimate
 WINDOW_KEYS = ("stage_s", "approach_s", "close_timeout_s", "lift_s", "hold_s")
@@ -95,39 +92,14 @@ def reference_schedule(estimates: Mapping[str, float]) -> str:
     return min(SCHEDULES, key=lambda s: (float(estimates[s]), SCHEDULES.index(s)))
 
 
-def validate_auto(text: str, scene: str) -> dict:
-    """The validator's verdict on ``text`` under both schedules, as one verdict (the keys of
-    ``guidefetch.llm.online.validate_text``) plus ``schedule``: the schedule it is accepted under,
-    or, rejected under both, the one with fewer violations (a tie: the first of ``SCHEDULES``),
-    whose errors the verdict holds. Accepted under both is impossible for the paper's templates and
-    is refused."""
-    from guidefetch.errors import PlanValidationError
-    from guidefetch.llm.online import validate_text
-
-    verdicts = {s: validate_text(text, scene, s) for s in SCHEDULES}
-    accepted = [s for s in SCHEDULES if verdicts[s]["accepted"]]
-    if len(accepted) > 1:
-        raise PlanValidationError(f"scene {scene!r}: a plan accepted under every schedule ({accepted}); "
-                                  "the schedule of an auto episode cannot be read from it")
-    sched = accepted[0] if accepted else min(SCHEDULES, key=lambda s: (len(verdicts[s]["errors"]),
-                                                                      SCHEDULES.index(s)))
-    return verdicts[sched] | {"schedule": sched}
-
-
-def choose(text: str, scene: str) -> tuple[str, dict]:
-    """``(chosen schedule, verdict)`` of an answer to an ``auto`` request (:func:`validate_auto`)."""
-    v = validate_auto(text, scene)
-    return v["schedule"], v
-
-
 def choice_of(chosen: str) -> dict:
     """The part of a record's ``schedule_choice`` the plan itself gives."""
     return {"requested": AUTO, "chosen": chosen}
 
 
-def complete_choice(plan: PlanOutcome, scene: str, controller: Any = None,
-                    gates: Mapping[str, Any] | None = None) -> PlanOutcome:
-    """``plan`` with its ``schedule_choice`` completed by the scripted reference's choice and the
+def complete_choice(plan: Any, scene: str, controller: Any = None,
+                    gates: Mapping[str, Any] | None = None) -> Any:
+    """``plan`` (a ``PlanOutcome``) with its ``schedule_choice`` completed by the scripted reference's choice and the
     estimates under ``controller`` and ``gates`` (the run's); a plan of a fixed schedule is left
     as is. Returns ``plan`` (changed in place)."""
     if plan.schedule_choice is None:

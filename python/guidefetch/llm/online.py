@@ -35,14 +35,14 @@ import time
 from functools import cache
 
 from guidefetch.calls import map_interruptible
-from guidefetch.errors import LLMRequestError, PlanParseError, PlanValidationError
+from guidefetch.errors import LLMRequestError, PlanValidationError
 from guidefetch.llm.base import Deadline
 from guidefetch.llm.clients import make_client
 from guidefetch.llm.config import ClientConfig
 from guidefetch.llm.prompts import build_prompt, reask_message
 from guidefetch.llm.schema import plan_json_schema
 from guidefetch.llm.templates import PARAPHRASES
-from guidefetch.plans import PlanOutcome
+from guidefetch.plans import PlanOutcome, validate_auto, validate_text  # the plan verdicts (also this module's API)
 from guidefetch.vocab import Gate
 
 PROVENANCE = "online"
@@ -54,28 +54,13 @@ def canonical_json(obj) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
-def validate_text(text: str, scene: str, schedule: str) -> dict:
-    """``_core.validate_plan`` verdict; a parse error raised by the core becomes a rejection."""
-    from guidefetch import _core
-
-    try:
-        verdict = json.loads(_core.validate_plan(text, scene, schedule))
-    except (PlanParseError, PlanValidationError) as e:
-        errors = e.violations or [{"rule": type(e).__name__, "message": str(e)}]
-        return {"accepted": False, "plan": None, "errors": errors, "notes": [], "levels": None}
-    verdict.setdefault("errors", [])
-    return verdict
-
-
 def validate_for(text: str, scene: str, schedule: str) -> dict:
     """:func:`validate_text` under ``schedule``; under ``auto``, the verdict of
-    :func:`guidefetch.schedule_choice.validate_auto` (its ``schedule`` key: the chosen schedule, or
+    :func:`guidefetch.plans.validate_auto` (its ``schedule`` key: the chosen schedule, or
     the nearer one when rejected under both)."""
     from guidefetch.vocab import AUTO
 
     if schedule == AUTO:
-        from guidefetch.schedule_choice import validate_auto
-
         return validate_auto(text, scene)
     return validate_text(text, scene, schedule) | {"schedule": schedule}
 

@@ -198,16 +198,10 @@ class CpuBackend:
         and lift keyframes solved from the base pose the fetcher holds to the handle of an upright
         object at ``object_xyz`` with heading ``object_yaw`` (the observed pose); the stow and stage
         keyframes stay, so the approach starts where the arm is."""
-        from guidefetch.sim.control.ik import handle_pose_of
-
         w = int(world)
-        keep = self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]].copy()
-        self.alignment.handle_pos[w], self.alignment.handle_mat[w] = handle_pose_of(np.asarray(object_xyz, float),
-                                                                                    float(object_yaw))
         tr = self.transport["fetcher"]
-        pos = np.array([[tr.xy[w, 0], tr.xy[w, 1], self.root_z["fetcher"]]])
-        self.alignment.solve(np.array([w]), pos, controllers.yaw_to_quat(tr.yaw[[w]]))
-        self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]] = keep
+        self.alignment.realign(w, [tr.xy[w, 0], tr.xy[w, 1], self.root_z["fetcher"]],
+                               controllers.yaw_to_quat(tr.yaw[w]), object_xyz, object_yaw)
 
     def route_end_xy(self) -> np.ndarray:
         return self.routes.end_xy

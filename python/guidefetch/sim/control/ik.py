@@ -207,3 +207,13 @@ class RegisteredAlignment:
                                                              self.handle_mat[w])
             self.base_pose[w] = np.concatenate([base_pos[j], base_quat[j]])
             self.solved[w] = True
+
+    def realign(self, w: int, base_pos, base_quat, object_xyz, object_yaw: float) -> None:
+        """A repair's re-alignment of world ``w`` (both backends): the approach, grasp and lift
+        keyframes solved for a base at ``base_pos (3,)`` / ``base_quat (4,)`` to the handle of an
+        upright cup at ``object_xyz`` with heading ``object_yaw``; the stow and stage keyframes
+        stay (the re-staged arm starts its approach from them)."""
+        keep = self.keys[w, [K_STOW, K_STAGE]].copy()
+        self.handle_pos[w], self.handle_mat[w] = handle_pose_of(np.asarray(object_xyz, float), float(object_yaw))
+        self.solve(np.array([w]), np.asarray(base_pos, float)[None], np.asarray(base_quat, float)[None])
+        self.keys[w, [K_STOW, K_STAGE]] = keep

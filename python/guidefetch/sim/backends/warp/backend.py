@@ -486,16 +486,10 @@ class WarpBackend:
         """As ``CpuBackend.realign``: the approach, grasp and lift keyframes solved on the host from
         the base pose reached to the handle of an upright cup at the observed pose (stow and stage
         kept), sent up in place."""
-        from guidefetch.sim.control.ik import handle_pose_of
-
         w = int(world)
-        keep = self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]].copy()
-        self.alignment.handle_pos[w], self.alignment.handle_mat[w] = handle_pose_of(np.asarray(object_xyz, float),
-                                                                                    float(object_yaw))
-        xy, yaw = self.t_xy.numpy()[[w], 1], self.t_yaw.numpy()[[w], 1]
-        pos = np.column_stack([xy, np.full(1, self.root_z["fetcher"])])
-        self.alignment.solve(np.array([w]), pos, controllers.yaw_to_quat(yaw))
-        self.alignment.keys[w, [controllers.K_STOW, controllers.K_STAGE]] = keep
+        xy, yaw = self.t_xy.numpy()[w, 1], float(self.t_yaw.numpy()[w, 1])
+        self.alignment.realign(w, [xy[0], xy[1], self.root_z["fetcher"]], controllers.yaw_to_quat(np.array(yaw)),
+                               object_xyz, object_yaw)
         self.arm_key.assign(self.alignment.keys)
 
     def align(self, fetcher_mode: np.ndarray) -> None:
